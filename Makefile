@@ -1,0 +1,50 @@
+# One-shot set-up on a fresh Debian machine, then the demo or the tests.
+SHELL := /bin/bash
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+APT_PKGS := liggghts openmpi-bin libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 libxrender1 libgomp1
+STAMP_APT := $(VENV)/.apt-done
+STAMP_PIP := $(VENV)/.pip-done
+DEMO_OUT ?= demo-run
+NP ?= 1
+
+.PHONY: setup demo test lint bench clean
+
+setup: $(STAMP_PIP)
+
+$(STAMP_APT):
+	@mkdir -p $(VENV)
+	@if ! command -v liggghts >/dev/null || ! command -v mpirun >/dev/null \
+	   || ! ldconfig -p | grep -q libEGL_mesa; then \
+	  echo "installing Debian packages: $(APT_PKGS)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] && echo "" || echo sudo ); \
+	  $$SUDO apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends $(APT_PKGS); \
+	fi
+	@touch $@
+
+$(STAMP_PIP): $(STAMP_APT) pyproject.toml
+	@[ -x $(BIN)/python ] || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[test]'
+	@touch $@
+
+demo: setup
+	$(BIN)/taplab run default --out $(DEMO_OUT) --np $(NP)
+	$(BIN)/taplab analyze $(DEMO_OUT) || true
+	$(BIN)/taplab report $(DEMO_OUT) || true
+	@echo "demo finished: see $(DEMO_OUT)/summary.json and $(DEMO_OUT)/figures/"
+
+test: setup
+	$(BIN)/ruff check workflow analysis tests benchmarks
+	$(BIN)/python -m pytest -q
+
+lint: setup
+	$(BIN)/ruff check workflow analysis tests benchmarks
+
+bench: setup
+	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf $(DEMO_OUT) .pytest_cache .ruff_cache build *.egg-info

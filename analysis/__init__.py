@@ -1,0 +1,1 @@
+"""Reading what LIGGGHTS wrote, the trap model, fits, figures and scenes."""

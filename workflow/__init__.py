@@ -1,0 +1,1 @@
+"""Decks, protocols, runs: everything that drives LIGGGHTS."""

@@ -1,0 +1,81 @@
+"""The ``taplab`` console command.
+
+Each subcommand lives in its own module exposing ``register(subparsers)``; the module adds its
+parser and sets ``func`` to a callable ``(args) -> int``. Heavy imports (pyvista, matplotlib,
+h5py) happen inside those callables so that ``taplab --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from taplab.workflow.errors import TaplabError
+
+#: (module, one-line help) in the order ``taplab --help`` lists them.
+COMMANDS: tuple[str, ...] = (
+    "taplab.workflow.cmd_run",
+    "taplab.workflow.cmd_deck",
+    "taplab.workflow.cmd_protocols",
+    "taplab.analysis.cmd_analyze",
+    "taplab.analysis.cmd_contacts",
+    "taplab.analysis.cmd_model",
+    "taplab.analysis.cmd_fit",
+    "taplab.analysis.cmd_render",
+    "taplab.analysis.cmd_report",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse exits with 2 on bad options already; keep the message short."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the top-level parser with every available subcommand registered."""
+    parser = _Parser(
+        prog="taplab",
+        description=(
+            "In-silico tapping of a water-saturated glass-bead pile with LIGGGHTS "
+            "(Kabla & Debregeas, PRL 92, 035501, 2004) and the mean-field contact trap model."
+        ),
+    )
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        ver = version("taplab")
+    except PackageNotFoundError:  # pragma: no cover - running from a bare checkout
+        ver = "unknown"
+    parser.add_argument("--version", action="version", version=f"taplab {ver}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for modname in COMMANDS:
+        try:
+            mod = importlib.import_module(modname)
+        except ModuleNotFoundError as exc:
+            if exc.name == modname:
+                continue  # a subcommand not built yet
+            raise
+        mod.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``taplab`` command; returns the process exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except TaplabError as exc:
+        print(f"taplab {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"taplab {args.command}: interrupted; finished stages are kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
