@@ -225,7 +225,8 @@ def fit_stretched_exponential(t: ArrayLike, g: ArrayLike, g_err: ArrayLike | Non
     # Report tau itself with the delta-method error and the exponentiated interval.
     ln_tau, e = res["ln_tau"], res.error("ln_tau")
     tau = np.exp(ln_tau)
-    lo, hi = res.ci["ln_tau"]
+    # An unconstrained fit has an infinite interval; keep it finite and representable.
+    lo, hi = np.clip(res.ci["ln_tau"], -700.0, 700.0)
 
     def f_tau(tt, tau_, alpha):
         return stretched_exponential(tt, tau_, alpha)

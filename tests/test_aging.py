@@ -1,0 +1,134 @@
+"""Aging analysis on synthetic runs whose answer is known."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+from taplab.analysis import aging, dws, fits
+from taplab.workflow.errors import InputError
+
+D = 45e-6
+BOX = np.array([[0.0, 12 * D], [0.0, 8 * D], [0.0, 30 * D]])
+
+
+def _write_run(path, states, n_pre=5, stage="gentle", box=BOX):
+    """A run.h5 in the layout of taplab.workflow.layout: ``n_pre`` strong taps, then gentle.
+
+    ``states`` maps the tap index to an (n, 3) array of unwrapped positions.
+    """
+    n_taps = max(states)
+    with h5py.File(path, "w") as h5:
+        h5.attrs["box"] = box
+        t = h5.create_group("taps")
+        idx = np.arange(1, n_taps + 1)
+        t["index"] = idx
+        t["stage"] = np.array(["compact" if i <= n_pre else stage for i in idx], dtype=object)
+        t["phi_bulk"] = 0.60 + 0.01 * np.log1p(idx)
+        for tap, pos in states.items():
+            g = h5.create_group(f"states/{tap:06d}")
+            g.attrs["tap"] = tap
+            g.attrs["stage"] = "compact" if tap <= n_pre else stage
+            p = pos.copy()
+            p[:, 0] = np.mod(p[:, 0] - box[0, 0], box[0, 1] - box[0, 0]) + box[0, 0]
+            n = len(p)
+            g["particles/id"] = np.arange(1, n + 1)[::-1]  # not sorted: the reader must sort
+            g["particles/position"] = p[::-1]
+            g["particles/radius"] = np.full(n, D / 2)
+
+
+def _lattice_pack(seed=0, n=6000):
+    rng = np.random.default_rng(seed)
+    lo, hi = BOX[:, 0], BOX[:, 1]
+    return lo + rng.random((n, 3)) * (hi - lo)
+
+
+def test_rigid_motion_of_the_whole_pack_gives_g_one(tmp_path):
+    x0 = _lattice_pack()
+    # A rotation about x (the periodic direction) and translations: the only rigid motions
+    # a pack periodic in x can make; any rotation mixing x would tear the periodic images.
+    c, s = np.cos(2e-4), np.sin(2e-4)
+    rot = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    taps = [5, 6, 8, 12, 20, 36, 68]
+    states = {t: (x0 - x0.mean(0)) @ np.linalg.matrix_power(rot, k).T + x0.mean(0)
+              + [3e-7 * k, 0.0, -1e-8 * k] for k, t in enumerate(taps)}
+    _write_run(tmp_path / "run.h5", states)
+    res = aging.analyse(tmp_path / "run.h5")
+    # Rigid motion is removed exactly by the affine fit: g = 1 to round-off (positions
+    # ~1e-3 m give residuals ~1e-19 m, X ~ 1e-24).
+    assert res.g.size == len(taps) * (len(taps) - 1) // 2
+    assert np.max(np.abs(res.g - 1.0)) < 1e-12
+    assert res.period_x == pytest.approx(12 * D)
+
+
+def test_logarithmic_aging_gives_tau_proportional_to_tw(tmp_path):
+    # Independent Gaussian increments with a mean-square displacement accumulated as
+    # M(s) = c ln(1 + s/s0): between t_w and t_w + t it is c ln(1 + t/(t_w + s0)), a function
+    # of t/(t_w + s0) alone, so tau(t_w) = K (t_w + s0): beta = 1 exactly for t_w >> s0.
+    rng = np.random.default_rng(3)
+    x0 = _lattice_pack(seed=1)
+    n_pre, s0 = 5, 1e-3
+    c = (8e-9) ** 2  # m^2: decorrelation (~8.5 nm rms at L/l* = 15) near t ~ t_w
+    tws = [0, 1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096]
+    states, x, M_prev = {}, x0.copy(), 0.0
+    for tw in tws:
+        M = c * np.log1p(tw / s0)
+        x = x + rng.normal(0.0, np.sqrt((M - M_prev) / 3), x.shape)
+        M_prev = M
+        states[n_pre + tw] = x
+    _write_run(tmp_path / "run.h5", states, n_pre=n_pre)
+    res = aging.analyse(tmp_path / "run.h5")
+    assert res.stage == "gentle"
+    assert sorted(set(res.tw.tolist())) == tws[:-1]
+    # The probe holds ~6000 * 6/30 * (4/8) = 600 beads: the msd is sampled to ~3 %, and g
+    # compared with the slab formula of the imposed msd must agree within 5 sampling errors.
+    X_true = dws.Optics().k0 ** 2 * c * np.log((res.tw + res.lag + s0) / (res.tw + s0))
+    g_true = dws.intensity_correlation(X_true)
+    assert np.all(np.abs(res.g - g_true) <= 5 * res.g_err + 1e-9)
+    assert res.n_particles.min() > 400
+    # beta = 1 up to the different lag windows of each t_w (fewer lags at late t_w): 0.05.
+    assert res.power_law is not None
+    assert res.power_law["beta"] == pytest.approx(1.0, abs=0.05)
+
+
+def test_known_tau_alpha_beta_recovered_by_fit_aging():
+    # g(t_w, t) = exp(-(t/(A t_w^beta))^alpha) on a log grid of kept states with 1 % noise.
+    rng = np.random.default_rng(9)
+    A, beta, alpha, noise = 3.0, 1.2, 0.8, 0.01
+    kept = np.unique(np.round(np.logspace(0, 4, 26))).astype(int)
+    tw, lag = [], []
+    for i, a in enumerate(kept):
+        for b in kept[i + 1:]:
+            tw.append(a)
+            lag.append(b - a)
+    tw, lag = np.array(tw), np.array(lag)
+    g = fits.stretched_exponential(lag, A * tw.astype(float) ** beta, alpha)
+    g = g + rng.normal(0, noise, g.size)
+    z = np.zeros(g.size)
+    res = aging.AgingResult("gentle", dws.Optics(), dws.ProbeVolume(), "gaussian", tw, lag, g,
+                            np.full(g.size, noise), z, z, z.astype(int), None)
+    aging.fit_aging(res)
+    # Per-t_w fits on >= 3 lags with 1 % noise: beta from ~20 values of tau over 4 decades is
+    # good to ~0.02; 0.05 is > 2.5 sigma. The 95 % interval must contain the truth.
+    b = res.power_law
+    assert b["beta"] == pytest.approx(beta, abs=0.05)
+    assert b.ci["beta"][0] <= beta <= b.ci["beta"][1]
+    assert res.alpha["value"] == pytest.approx(alpha, abs=0.05)
+    tab = res.tau_table()
+    i = tab["t_w"].index(9)
+    assert tab["tau"][i] == pytest.approx(A * 9**beta, rel=0.1)
+
+
+def test_too_few_states_says_how_many_are_needed(tmp_path):
+    x0 = _lattice_pack(n=500)
+    _write_run(tmp_path / "run.h5", {5: x0, 6: x0, 7: x0, 9: x0})
+    with pytest.raises(InputError, match=f">= {aging.MIN_STATES}") as err:
+        aging.analyse(tmp_path / "run.h5")
+    assert "kept_rest_states" in str(err.value) and "= 4" in str(err.value)
+
+
+def test_unknown_stage_lists_the_known_ones(tmp_path):
+    x0 = _lattice_pack(n=500)
+    _write_run(tmp_path / "run.h5", {t: x0 for t in range(5, 12)})
+    with pytest.raises(InputError, match="compact"):
+        aging.analyse(tmp_path / "run.h5", stage="nope")
