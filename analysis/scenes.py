@@ -59,12 +59,20 @@ class RenderUnavailable(RuntimeError):
     """No off-screen OpenGL context could be created on this machine."""
 
 
+#: Names of the walls a :class:`Box` can have (the top is open: a free surface or a lid).
+WALL_NAMES: tuple[str, ...] = ("bottom", "x_lo", "x_hi", "y_lo", "y_hi")
+
+
 @dataclass(frozen=True)
 class Box:
-    """Axis-aligned cell walls, in metres."""
+    """Axis-aligned cell window, in metres, and which of its sides are solid walls.
+
+    Sides not listed in ``walls`` are periodic (or open) and drawn as edges only.
+    """
 
     lo: tuple[float, float, float]
     hi: tuple[float, float, float]
+    walls: tuple[str, ...] = WALL_NAMES
 
     @property
     def bounds(self) -> tuple[float, float, float, float, float, float]:
@@ -356,8 +364,9 @@ def _add_beads(plotter: Any, position: np.ndarray, radius: np.ndarray,
 
 
 def _bar_args(title: str) -> dict[str, Any]:
-    return {"title": title, "vertical": True, "fmt": "%.3g", "color": "black",
-            "position_x": 0.84, "position_y": 0.1, "width": 0.07, "height": 0.8,
+    # Horizontal along the bottom: a long title with its unit stays readable there.
+    return {"title": title, "vertical": False, "fmt": "%.3g", "color": "black",
+            "position_x": 0.15, "position_y": 0.03, "width": 0.7, "height": 0.07,
             "title_font_size": 14, "label_font_size": 12, "n_labels": 5}
 
 
@@ -393,12 +402,32 @@ def _add_lines(plotter: Any, p0: np.ndarray, p1: np.ndarray, colour: str = "grey
                      line_width=1)
 
 
+def wall_quads(box: Box) -> dict[str, np.ndarray]:
+    """Corner points (4, 3) of each solid wall of ``box``, by wall name."""
+    (x0, y0, z0), (x1, y1, z1) = box.lo, box.hi
+    quads = {
+        "bottom": [(x0, y0, z0), (x1, y0, z0), (x1, y1, z0), (x0, y1, z0)],
+        "x_lo": [(x0, y0, z0), (x0, y1, z0), (x0, y1, z1), (x0, y0, z1)],
+        "x_hi": [(x1, y0, z0), (x1, y1, z0), (x1, y1, z1), (x1, y0, z1)],
+        "y_lo": [(x0, y0, z0), (x1, y0, z0), (x1, y0, z1), (x0, y0, z1)],
+        "y_hi": [(x0, y1, z0), (x1, y1, z0), (x1, y1, z1), (x0, y1, z1)],
+    }
+    return {name: np.asarray(quads[name], dtype=float) for name in box.walls if name in quads}
+
+
 def _add_walls(plotter: Any, box: Box, opacity: float = 0.12) -> None:
     import pyvista as pv
 
-    cube = pv.Box(bounds=box.bounds)
-    plotter.add_mesh(cube, color="lightsteelblue", opacity=opacity, show_edges=False)
-    plotter.add_mesh(cube.extract_feature_edges(), color="slategrey", line_width=1)
+    quads = wall_quads(box)
+    if quads:
+        pts = np.concatenate(list(quads.values()))
+        faces = np.column_stack([np.full(len(quads), 4),
+                                 np.arange(4 * len(quads)).reshape(-1, 4)]).reshape(-1)
+        plotter.add_mesh(pv.PolyData(pts, faces=faces), color="lightsteelblue",
+                         opacity=opacity, show_edges=False)
+    # The window's edges, solid or periodic, so that the eye knows where the cell is.
+    plotter.add_mesh(pv.Box(bounds=box.bounds).extract_feature_edges(), color="slategrey",
+                     line_width=1)
 
 
 def _place_camera(plotter: Any, box: Box, azimuth: float = 25.0, elevation: float = 15.0) -> None:
@@ -411,7 +440,7 @@ def _place_camera(plotter: Any, box: Box, azimuth: float = 25.0, elevation: floa
     plotter.camera.azimuth = azimuth
     plotter.camera.elevation = elevation
     plotter.renderer.ResetCamera(*box.bounds)
-    plotter.camera.zoom(1.15)
+    plotter.camera.zoom(1.05)
 
 
 @dataclass
@@ -494,7 +523,7 @@ def draw(plotter: Any, frame: Frame, spec: SceneSpec) -> dict[str, float]:
             _add_lines(plotter, frame.seg_i[rest], frame.seg_j[rest])
             _add_tubes(plotter, frame.seg_i[slid], frame.seg_j[slid],
                        np.full(int(slid.sum()), 0.6 * r_max), None, None, flat_colour="red")
-            plotter.add_legend([["slid in this tap", "red"], ["held", "grey"]],
+            plotter.add_legend([["slid", "red"], ["held", "grey"]],
                                bcolor="white", face="rectangle", size=(0.3, 0.1),
                                loc="lower right")
     else:  # displacement
@@ -516,11 +545,9 @@ def draw(plotter: Any, frame: Frame, spec: SceneSpec) -> dict[str, float]:
             arrows = cloud.glyph(geom=arrow, orient="u", scale="length", factor=1.0)
             plotter.add_mesh(arrows, scalars="value", clim=(spec.colour.lo, spec.colour.hi),
                              cmap="plasma", scalar_bar_args=_bar_args(spec.colour.title))
-    if frame.title:
-        plotter.add_text(frame.title, position="upper_left", font_size=10, color="black")
-    if frame.notes:
-        plotter.add_text("\n".join(frame.notes), position="lower_left", font_size=8,
-                         color="black")
+    text = "\n".join(t for t in [frame.title, *frame.notes] if t)
+    if text:
+        plotter.add_text(text, position="upper_left", font_size=9, color="black")
     _place_camera(plotter, spec.box)
     return stats
 
