@@ -344,7 +344,7 @@ def _add_beads(plotter: Any, position: np.ndarray, radius: np.ndarray,
         cloud["value"] = np.asarray(values, dtype=float)
         kw.update(scalars="value", clim=(colour.lo, colour.hi), cmap=cmap,
                   show_scalar_bar=show_bar,
-                  scalar_bar_args=_bar_args(colour.title))
+                  scalar_bar_args=_bar_args(colour.title, plotter.window_size[0]))
     else:
         kw.update(color=flat_colour, show_scalar_bar=False)
     if style == "auto":
@@ -363,11 +363,14 @@ def _add_beads(plotter: Any, position: np.ndarray, radius: np.ndarray,
         raise ValueError(f"bead style must be auto, glyph or imposter, got {style!r}")
 
 
-def _bar_args(title: str) -> dict[str, Any]:
-    # Horizontal along the bottom: a long title with its unit stays readable there.
-    return {"title": title, "vertical": False, "fmt": "%.3g", "color": "black",
-            "position_x": 0.15, "position_y": 0.03, "width": 0.7, "height": 0.07,
-            "title_font_size": 14, "label_font_size": 12, "n_labels": 5}
+def _bar_args(title: str, width_px: int = 800) -> dict[str, Any]:
+    # Horizontal along the bottom: a long title with its unit stays readable there. Small
+    # frames get fewer labels so that the numbers do not run into each other.
+    small = width_px < 400
+    return {"title": title, "vertical": False, "fmt": "%.2g" if small else "%.3g",
+            "color": "black", "position_x": 0.15, "position_y": 0.03, "width": 0.7,
+            "height": 0.07, "title_font_size": 14, "label_font_size": 12,
+            "n_labels": 3 if small else 5}
 
 
 def _add_tubes(plotter: Any, p0: np.ndarray, p1: np.ndarray, radius: np.ndarray,
@@ -384,7 +387,8 @@ def _add_tubes(plotter: Any, p0: np.ndarray, p1: np.ndarray, radius: np.ndarray,
     if values is not None and colour is not None:
         mesh.point_data["value"] = geo["scalars"]
         plotter.add_mesh(mesh, scalars="value", clim=(colour.lo, colour.hi), cmap=cmap,
-                         smooth_shading=True, scalar_bar_args=_bar_args(colour.title))
+                         smooth_shading=True,
+                         scalar_bar_args=_bar_args(colour.title, plotter.window_size[0]))
     else:
         plotter.add_mesh(mesh, color=flat_colour, smooth_shading=True)
 
@@ -544,7 +548,8 @@ def draw(plotter: Any, frame: Frame, spec: SceneSpec) -> dict[str, float]:
             arrow = _arrow()
             arrows = cloud.glyph(geom=arrow, orient="u", scale="length", factor=1.0)
             plotter.add_mesh(arrows, scalars="value", clim=(spec.colour.lo, spec.colour.hi),
-                             cmap="plasma", scalar_bar_args=_bar_args(spec.colour.title))
+                             cmap="plasma", scalar_bar_args=_bar_args(spec.colour.title,
+                                                             plotter.window_size[0]))
     text = "\n".join(t for t in [frame.title, *frame.notes] if t)
     if text:
         plotter.add_text(text, position="upper_left", font_size=9, color="black")
