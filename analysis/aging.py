@@ -228,6 +228,7 @@ class AgingResult:
     msd: NDArray[np.float64]
     n_particles: NDArray[np.int64]
     period_x: float | None
+    n_states: int = 0
     per_tw: dict[int, fits.FitResult] = field(default_factory=dict)
     power_law: fits.FitResult | None = None
     alpha: dict | None = None
@@ -333,7 +334,7 @@ def analyse(path: str | Path, optics: dws.Optics | None = None,
     res = AgingResult(stage, optics, probe, method, rows["tw"].astype(np.int64),
                       rows["lag"].astype(np.int64), rows["g"], rows["g_err"], rows["X"],
                       rows["msd"], rows["n"].astype(np.int64), period_x if periodic_x else None,
-                      messages=messages)
+                      n_states=len(pairs), messages=messages)
     fit_aging(res)
     return res
 

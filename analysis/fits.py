@@ -24,6 +24,12 @@ from numpy.typing import ArrayLike, NDArray
 from taplab.workflow.errors import InputError
 
 CONFIDENCE = 0.95
+#: Upper bound of any packing fraction: close-packed crystal, pi / sqrt(18). The paper's packs
+#: crystallise partly, so this, not random close packing, bounds the asymptote.
+PHI_MAX = float(np.pi / np.sqrt(18.0))
+#: The compaction laws have four parameters; with fewer than four residual degrees of freedom
+#: the fit interpolates rather than tests the law.
+MIN_COMPACTION_POINTS = 8
 
 
 @dataclass
@@ -334,12 +340,12 @@ def fit_knight(n: ArrayLike, phi: ArrayLike, phi_err: ArrayLike | None = None) -
     ``B`` and ``n0`` are strongly correlated on short curves; several starting values of
     ``n0`` (1 to 1e3 taps) are tried and the lowest chi-square is kept.
     """
-    n, phi, s = _clean(n, phi, phi_err, "phi", need=5)
+    n, phi, s = _clean(n, phi, phi_err, "phi", need=MIN_COMPACTION_POINTS)
     span = max(float(np.ptp(phi)), 1e-6)
     phi0, phimax = float(phi[np.argmin(n)]), float(phi.max())
     starts = [[phimax + 0.5 * span, phimax + 0.5 * span - phi0, B0, n00]
               for n00 in (1.0, 10.0, 100.0, 1000.0) for B0 in (0.1, 1.0)]
-    bounds = ([phi.min() - 10 * span, 0.0, 0.0, 1e-3], [1.0, 1.0, 1e3, 1e7])
+    bounds = ([phi.min() - 10 * span, 0.0, 0.0, 1e-3], [PHI_MAX, 1.0, 1e3, 1e7])
     return _multistart(knight_law, ("phi_f", "dphi", "B", "n0"), "knight", n, phi, s, starts,
                        bounds)
 
@@ -347,13 +353,13 @@ def fit_knight(n: ArrayLike, phi: ArrayLike, phi_err: ArrayLike | None = None) -
 def fit_compaction_stretched(n: ArrayLike, phi: ArrayLike, phi_err: ArrayLike | None = None
                              ) -> FitResult:
     """Fit the stretched-exponential compaction law to ``phi(n)``."""
-    n, phi, s = _clean(n, phi, phi_err, "phi", need=5)
+    n, phi, s = _clean(n, phi, phi_err, "phi", need=MIN_COMPACTION_POINTS)
     span = max(float(np.ptp(phi)), 1e-6)
     phi0, phimax = float(phi[np.argmin(n)]), float(phi.max())
     nmax = max(float(n.max()), 1.0)
     starts = [[phimax + 0.1 * span, phi0, n00, b0]
               for n00 in (0.1 * nmax, nmax, 10 * nmax) for b0 in (0.5, 1.0)]
-    bounds = ([phi.min() - span, phi.min() - 10 * span, 1e-3, 0.05], [1.0, 1.0, 1e9, 3.0])
+    bounds = ([phi.min() - span, phi.min() - 10 * span, 1e-3, 0.05], [PHI_MAX, PHI_MAX, 1e9, 3.0])
     return _multistart(compaction_stretched, ("phi_f", "phi_0", "n0", "b"), "stretched", n, phi,
                        s, starts, bounds)
 

@@ -132,3 +132,47 @@ def test_unknown_stage_lists_the_known_ones(tmp_path):
     _write_run(tmp_path / "run.h5", {t: x0 for t in range(5, 12)})
     with pytest.raises(InputError, match="compact"):
         aging.analyse(tmp_path / "run.h5", stage="nope")
+
+
+def test_cli_fit_writes_fit_json_and_figures(tmp_path):
+    import json
+
+    from taplab.workflow.cli import main
+
+    rng = np.random.default_rng(5)
+    x, M_prev, states, n_pre, c = _lattice_pack(seed=2, n=3000), 0.0, {}, 5, (8e-9) ** 2
+    for tw in [0, 1, 2, 4, 8, 16, 32, 64, 128]:
+        M = c * np.log1p(tw / 1e-3)
+        x = x + rng.normal(0.0, np.sqrt((M - M_prev) / 3), x.shape)
+        M_prev = M
+        states[n_pre + tw] = x
+    run = tmp_path / "run"
+    run.mkdir()
+    _write_run(run / "run.h5", states, n_pre=n_pre)
+    with h5py.File(run / "run.h5", "a") as h5:
+        n = len(h5["taps/index"])
+        h5["taps/sliding_fraction"] = 0.05 / (1 + np.arange(n))
+    assert main(["fit", str(run)]) == 0
+    out = json.loads((run / "fit.json").read_text())
+    for key in ("alpha", "beta", "tau", "trap_model", "compaction"):
+        assert key in out
+    assert out["beta"]["value"] == pytest.approx(1.0, abs=0.15)  # 8 t_w over 2 decades
+    assert len(out["beta"]["ci95"]) == 2
+    assert "dsigma_over_sigma0" in out["trap_model"]
+    for f in out["figures"]:
+        assert (run / f).stat().st_size > 1000
+    with h5py.File(run / "run.h5") as h5:
+        assert h5["fit/g"].attrs["units"] == "1"
+        assert h5["fit/msd"].attrs["units"] == "m^2"
+
+
+def test_cli_fit_too_few_states_exits_2(tmp_path, capsys):
+    from taplab.workflow.cli import main
+
+    run = tmp_path / "run"
+    run.mkdir()
+    x0 = _lattice_pack(n=500)
+    _write_run(run / "run.h5", {5: x0, 6: x0, 8: x0})
+    assert main(["fit", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert f">= {aging.MIN_STATES}" in err and "kept_rest_states" in err

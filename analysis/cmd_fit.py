@@ -1,0 +1,274 @@
+"""``taplab fit RUN``: synthetic MSDWS, aging exponents, compaction laws and the trap model.
+
+Reads ``RUN/run.h5`` (layout in :mod:`taplab.workflow.layout`), writes ``RUN/fit.json``, the
+group ``/fit`` of ``run.h5`` and the figures ``RUN/figures/fit_*.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+HELP = "synthetic MSDWS g(t_w, t), tau(t_w), alpha, beta, compaction and trap-model fits"
+
+
+def register(subparsers) -> None:
+    """Add the ``fit`` subcommand."""
+    from taplab.analysis.dws import DEFAULT_L_OVER_LSTAR, HENE_WAVELENGTH, WATER_INDEX
+
+    p = subparsers.add_parser(
+        "fit", help=HELP, description=(
+            "Compute the two-time speckle correlation g(t_w, t) of the kept rest states of the "
+            "probing (gentle) stage through the transmission-DWS slab formula, fit "
+            "exp(-(t/tau)^alpha) per t_w and tau ~ t_w^beta, fit the compaction curve with "
+            "Knight's inverse-logarithmic law and a stretched exponential, and confront the "
+            "DEM's yield fraction with the trap model. Writes RUN/fit.json and "
+            "RUN/figures/fit_*.png."),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("run", type=Path, help="run directory (holds run.h5)")
+    p.add_argument("--stage", default=None,
+                   help="name of the probing stage whose taps count as t_w "
+                        "(default: the stage of the last kept rest state)")
+    p.add_argument("--wavelength", type=float, default=HENE_WAVELENGTH,
+                   help="laser wavelength in vacuum [m] (He-Ne)")
+    p.add_argument("--refractive-index", type=float, default=WATER_INDEX,
+                   help="refractive index of the interstitial liquid (water)")
+    p.add_argument("--L-over-lstar", dest="L_over_lstar", type=float,
+                   default=DEFAULT_L_OVER_LSTAR,
+                   help="cell thickness over transport mean free path (estimate for 45 um "
+                        "glass in water through 2 mm: 8-15)")
+    p.add_argument("--probe-height", type=float, default=1 / 3,
+                   help="height of the probe slab centre over the pile height "
+                        "(paper: 1 cm above the bottom of a 3 cm pile)")
+    p.add_argument("--probe-thickness", type=float, default=6.0,
+                   help="probe slab thickness [bead diameters]")
+    p.add_argument("--wall-margin", type=float, default=2.0,
+                   help="distance kept from non-periodic side walls [bead diameters]")
+    p.add_argument("--period-x", type=float, default=None,
+                   help="lateral box length along x [m] (default: read from run.h5)")
+    p.add_argument("--periodic-y", action="store_true",
+                   help="treat y as periodic too (no side-wall margin in y)")
+    p.add_argument("--method", choices=("gaussian", "sinc"), default="gaussian",
+                   help="displacements to X: k0^2 <dr^2> (gaussian) or the per-particle "
+                        "isotropic phase factor (sinc, robust to a few large movers)")
+    p.add_argument("--clock", choices=("taps", "continuous"), default="taps",
+                   help="time of the trap model: discrete taps or the paper's continuous time")
+    p.add_argument("--fit-time-scale", action="store_true",
+                   help="also fit the number of taps per model time unit")
+    p.add_argument("--compare", type=Path, nargs="*", default=(),
+                   help="other run directories (other phi_s) drawn in the tau(t_w) figure; "
+                        "their fit.json must exist")
+    p.add_argument("--no-figures", action="store_true", help="write fit.json only")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the fit stage; returns the exit code."""
+    import h5py
+    from taplab.analysis import aging, dws, fit_figures, model_compare
+    from taplab.workflow import store
+    from taplab.workflow.errors import ConfigError, InputError
+    from taplab.workflow.layout import RunLayout
+
+    lay = RunLayout(Path(args.run))
+    if not lay.h5.is_file():
+        raise InputError("RUN", str(args.run), "a run directory holding run.h5")
+    if lay.lock.exists():
+        raise ConfigError(f"{lay.lock} exists: another taplab process works on this run")
+    optics = dws.Optics(wavelength=args.wavelength, refractive_index=args.refractive_index,
+                        L_over_lstar=args.L_over_lstar)
+    probe = dws.ProbeVolume(relative_height=args.probe_height, thickness_d=args.probe_thickness,
+                            wall_margin_d=args.wall_margin)
+    res = aging.analyse(lay.h5, optics, probe, stage=args.stage, period_x=args.period_x,
+                        method=args.method, periodic_y=args.periodic_y)
+    messages = list(res.messages)
+    with h5py.File(lay.h5, "r") as h5:
+        taps = aging.read_taps(h5)
+        contacts, m = model_compare.contacts_from_run(h5, taps, res.stage)
+    messages += m
+    out: dict = {
+        "run": str(lay.root), "stage": res.stage, "method": res.method,
+        "optics": optics.as_dict(),
+        "probe": {"relative_height": probe.relative_height, "thickness_d": probe.thickness_d,
+                  "wall_margin_d": probe.wall_margin_d,
+                  "n_particles_min": int(res.n_particles.min()),
+                  "n_particles_max": int(res.n_particles.max())},
+        "period_x_m": res.period_x,
+        "decorrelation_rms_m": dws.decorrelation_rms(optics=optics),
+        "n_rest_states": res.n_states,
+        "phi_s": _phi_s(taps, res.stage),
+    }
+    out["alpha"] = res.alpha or {"value": None, "message": "no stretched exponential fitted"}
+    if res.power_law is not None:
+        pl = res.power_law
+        out["beta"] = {"value": pl["beta"], "err": pl.error("beta"), "ci95": list(pl.ci["beta"]),
+                       "ln_A": pl["ln_A"], "reduced_chi2": pl.reduced_chi2, "n": pl.n}
+    else:
+        out["beta"] = {"value": None, "message": "power law not fitted (see messages)"}
+    out["tau"] = res.tau_table()
+    out["tau"]["unsuccessful"] = {str(tw): r.message for tw, r in sorted(res.per_tw.items())
+                                  if not r.success}
+
+    comp, n, phi, col = _compaction(taps, res.stage)
+    out["compaction"] = comp
+
+    trap: dict = {}
+    scores = []
+    exp_fit = None
+    if contacts is not None:
+        for key, fn in (
+            ("paper_fit", lambda: model_compare.fit_paper_model(
+                contacts, clock=args.clock, fit_time_scale=args.fit_time_scale)),
+            ("parameter_free", lambda: model_compare.predict_parameter_free(
+                contacts, clock=args.clock)),
+        ):
+            try:
+                s = fn()
+            except (InputError, ConfigError) as exc:
+                trap[key] = {"available": False, "message": str(exc)}
+                continue
+            scores.append(s)
+            trap[key] = s.as_dict()
+        hyp: dict = {}
+        for key, fn in (
+            ("omega_exponential", lambda: model_compare.check_exponential_yield(contacts)),
+            ("tangential_uniform", lambda: model_compare.check_uniform_tangential(
+                contacts.rej_ratio if contacts.rej_ratio is not None else [])),
+            ("tau_tracks_inverse_F", lambda: model_compare.check_tau_tracks_inverse_F(
+                out["tau"]["t_w"], out["tau"]["tau"], out["tau"]["tau_err"], contacts.tw,
+                contacts.F)),
+        ):
+            try:
+                hyp[key] = fn()
+            except (InputError, ConfigError) as exc:
+                hyp[key] = {"available": False, "message": str(exc)}
+        trap["hypotheses"] = hyp
+        exp_fit = hyp.get("omega_exponential")
+        if "paper_fit" in trap and "dsigma_over_sigma0" in trap["paper_fit"]:
+            trap["dsigma_over_sigma0"] = trap["paper_fit"]["dsigma_over_sigma0"]
+            trap["dsigma_over_sigma0_ci95"] = trap["paper_fit"]["dsigma_over_sigma0_ci95"]
+            trap["first_tap"] = model_compare.first_tap_check(contacts,
+                                                              trap["dsigma_over_sigma0"])
+    else:
+        trap["available"] = False
+    trap.setdefault("dsigma_over_sigma0", None)
+    out["trap_model"] = trap
+    out["messages"] = messages
+
+    figures = []
+    if not args.no_figures:
+        lay.figures.mkdir(parents=True, exist_ok=True)
+        figures.append(fit_figures.correlation_functions(res, lay.figures / "fit_g_tw.png"))
+        curves = [_curve(out, f"this run, $\\phi_s$ = {_fmt(out['phi_s'])}")]
+        for other in args.compare:
+            try:
+                o = store.read_json(Path(other) / "fit.json")
+            except (OSError, ValueError) as exc:
+                raise InputError("--compare", str(other), f"a run with fit.json ({exc})"
+                                 ) from None
+            curves.append(_curve(o, f"{Path(other).name}, $\\phi_s$ = {_fmt(o.get('phi_s'))}"))
+        figures.append(fit_figures.tau_vs_tw(curves, lay.figures / "fit_tau_tw.png"))
+        if n is not None:
+            figures.append(fit_figures.compaction(
+                n, phi, comp.pop("_results", {}),
+                lay.figures / "fit_compaction.png", label=f"DEM ({col})"))
+        if contacts is not None:
+            figures.append(fit_figures.model_comparison(
+                contacts, scores,
+                lay.figures / "fit_trap_model.png", exp_fit=exp_fit))
+    comp.pop("_results", None)
+    out["figures"] = [str(p.relative_to(lay.root)) for p in figures]
+    store.write_json_atomic(lay.root / "fit.json", out)
+    _write_h5(lay.h5, res)
+    print(f"fit: alpha = {_fmt((out['alpha'] or {}).get('value'))}, "
+          f"beta = {_fmt(out['beta'].get('value'))}, "
+          f"dsigma/(mu sigma0) = {_fmt(trap.get('dsigma_over_sigma0'))} "
+          f"-> {lay.root / 'fit.json'}")
+    for msg in messages:
+        print(f"  note: {msg}")
+    return 0
+
+
+def _fmt(v) -> str:
+    return "n/a" if v is None else f"{v:.3g}"
+
+
+def _curve(out: dict, label: str) -> dict:
+    beta = out.get("beta", {})
+    return {"t_w": out["tau"]["t_w"], "tau": out["tau"]["tau"], "tau_err": out["tau"]["tau_err"],
+            "label": label, "beta": beta.get("value"), "ln_A": beta.get("ln_A")}
+
+
+def _phi_s(taps: dict, stage: str) -> float | None:
+    """Packing fraction reached when the probing stage starts."""
+    import numpy as np
+
+    col = "phi_bulk" if "phi_bulk" in taps else "phi_surface" if "phi_surface" in taps else None
+    if col is None or "stage" not in taps:
+        return None
+    st = np.asarray(taps["stage"]) == stage
+    idx = np.nonzero(st)[0]
+    if idx.size == 0:
+        return None
+    i = idx[0] - 1 if idx[0] > 0 else idx[0]
+    v = float(np.asarray(taps[col])[i])
+    return v if np.isfinite(v) else None
+
+
+def _compaction(taps: dict, stage: str):
+    """Fit the compaction laws to phi(n) of the taps before the probing stage (or all)."""
+    import numpy as np
+    from taplab.analysis import fits
+    from taplab.workflow.errors import InputError
+
+    col = "phi_bulk" if "phi_bulk" in taps else "phi_surface" if "phi_surface" in taps else None
+    if col is None:
+        return {"available": False, "message": "no phi column in /taps"}, None, None, None
+    phi = np.asarray(taps[col], dtype=float)
+    n_all = np.arange(1, len(phi) + 1, dtype=float)
+    pre = np.asarray(taps.get("stage", np.array([stage] * len(phi)))) != stage
+    use = pre if pre.sum() >= fits.MIN_COMPACTION_POINTS else np.ones(len(phi), bool)
+    out: dict = {"column": col, "taps": "before the probing stage" if use is pre else "all",
+                 "n_taps": int(use.sum())}
+    results = {}
+    for key, fn in (("knight", fits.fit_knight), ("stretched", fits.fit_compaction_stretched)):
+        try:
+            r = fn(n_all[use], phi[use])
+        except InputError as exc:
+            out[key] = {"success": False, "message": str(exc)}
+            continue
+        results[key] = r
+        out[key] = r.as_dict()
+    out["_results"] = results
+    return out, n_all[use], phi[use], col
+
+
+def _write_h5(path: Path, res) -> None:
+    """Replace ``/fit`` of run.h5 with the g table and per-t_w fits (copy, edit, rename)."""
+    import shutil
+
+    import h5py
+    import numpy as np
+    from taplab.workflow.store import atomic_path, put
+
+    with atomic_path(path) as tmp:
+        shutil.copyfile(path, tmp)
+        with h5py.File(tmp, "a") as h5:
+            if "fit" in h5:
+                del h5["fit"]
+            g = h5.create_group("fit")
+            g.attrs["stage"] = res.stage
+            g.attrs["method"] = res.method
+            g.attrs["L_over_lstar"] = res.optics.L_over_lstar
+            put(g, "t_w", res.tw, "1", "gentle taps before the first state of the pair")
+            put(g, "lag", res.lag, "1", "taps between the two states")
+            put(g, "g", res.g, "1", "synthetic speckle correlation, Eq. 1 of the paper")
+            put(g, "g_err", res.g_err, "1", "sampling error of g over the probe particles")
+            put(g, "X", res.X, "1", "k0^2 <dr^2> of the relative displacements")
+            put(g, "msd", res.msd, "m^2", "mean-square relative displacement in the probe")
+            put(g, "n_particles", res.n_particles, "1", "probe particles of each pair")
+            tab = res.tau_table()
+            put(g, "tau/t_w", np.asarray(tab["t_w"], float), "1", "waiting time")
+            put(g, "tau/tau", np.asarray(tab["tau"], float), "1", "tau of the fit, in taps")
+            put(g, "tau/tau_err", np.asarray(tab["tau_err"], float), "1", "standard error")
+            put(g, "tau/alpha", np.asarray(tab["alpha"], float), "1", "stretching exponent")

@@ -1,0 +1,229 @@
+"""Figures of ``taplab fit``: the paper's Figs. 1-3 from the DEM and the trap-model comparison.
+
+Every function takes already computed results and a target path, draws with the Agg backend
+and returns the path. The paper's values are drawn in where it gives one (alpha = 0.8,
+tau ~ t_w^1.2, the model's tau ~ t_w).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+PAPER_ALPHA = 0.8
+PAPER_BETA = 1.2
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    from taplab.workflow.store import atomic_path
+
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=130, format="png", bbox_inches="tight")
+    _plt().close(fig)
+    return path
+
+
+def correlation_functions(res, path: Path, n_curves: int = 3) -> Path:
+    """Fig. 2: ``g(t_w, t)`` against ``t`` for a few ``t_w``, with the stretched-exponential fits.
+
+    Parameters
+    ----------
+    res
+        :class:`taplab.analysis.aging.AgingResult`.
+    """
+    from taplab.analysis.fits import stretched_exponential
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    fitted = [tw for tw, r in sorted(res.per_tw.items())]
+    if fitted:
+        pick = sorted({fitted[round(i)] for i in np.linspace(0, len(fitted) - 1,
+                                                                  min(n_curves, len(fitted)))})
+    else:
+        pick = sorted(set(res.tw.tolist()))[:n_curves]
+    colors = plt.cm.viridis(np.linspace(0, 0.85, max(len(pick), 1)))
+    for tw, col in zip(pick, colors, strict=False):
+        t, g, e = res.curve(tw)
+        ax.errorbar(t, g, yerr=e, fmt="o-", ms=4, color=col, label=f"DEM, $t_w$ = {tw}")
+        r = res.per_tw.get(tw)
+        if r is not None and np.all(np.isfinite(r.values)):
+            tt = np.logspace(np.log10(max(t.min(), 1) / 2), np.log10(t.max() * 2), 100)
+            ax.plot(tt, stretched_exponential(tt, r["tau"], r["alpha"]), "--", color=col,
+                    label=fr"fit $\tau$ = {r['tau']:.3g}, $\alpha$ = {r['alpha']:.2f}")
+    ax.set_xscale("log")
+    ax.set_xlabel("lag $t$ [taps]")
+    ax.set_ylabel("$g(t_w, t)$ (Eq. 1, Siegert $|g_1|^2$) [1]")
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_title(f"Synthetic MSDWS, L/l* = {res.optics.L_over_lstar:g}, "
+                 f"$\\lambda$ = {res.optics.wavelength * 1e9:.0f} nm")
+    ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def tau_vs_tw(curves: Sequence[dict], path: Path) -> Path:
+    """Fig. 3: ``tau(t_w)`` on log-log axes for several runs (``phi_s``), with the power laws.
+
+    Parameters
+    ----------
+    curves
+        One dict per run: ``t_w``, ``tau``, ``tau_err``, ``label`` and optional ``beta``,
+        ``ln_A`` of its power law.
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    all_tw = []
+    for i, c in enumerate(curves):
+        tw = np.asarray(c["t_w"], float)
+        tau = np.asarray(c["tau"], float)
+        m = tw > 0
+        if not m.any():
+            continue
+        all_tw.extend(tw[m])
+        err = np.asarray(c["tau_err"], float)[m]
+        line = ax.errorbar(tw[m], tau[m], yerr=err, fmt="os^vd"[i % 5], ms=4, label=c["label"])
+        if c.get("beta") is not None:
+            xx = np.logspace(np.log10(tw[m].min()), np.log10(tw[m].max()), 50)
+            ax.plot(xx, np.exp(c["ln_A"]) * xx ** c["beta"], "-", color=line[0].get_color(),
+                    lw=1, label=fr"$\tau \propto t_w^{{{c['beta']:.2f}}}$")
+    if all_tw:
+        # The paper's law and the model's, pinned to the first curve's geometric mean.
+        c0 = curves[0]
+        tw = np.asarray(c0["t_w"], float)
+        tau = np.asarray(c0["tau"], float)
+        m = tw > 0
+        xm, ym = np.exp(np.mean(np.log(tw[m]))), np.exp(np.mean(np.log(tau[m])))
+        xx = np.logspace(np.log10(min(all_tw)), np.log10(max(all_tw)), 50)
+        ax.plot(xx, ym * (xx / xm) ** PAPER_BETA, "k:", label=r"paper: $t_w^{1.2\pm0.2}$")
+        ax.plot(xx, ym * (xx / xm), color="0.6", ls="-.", label=r"trap model: $t_w^{1}$")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("$t_w$ [gentle taps]")
+    ax.set_ylabel(r"$\tau$ [taps]")
+    ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def compaction(n: np.ndarray, phi: np.ndarray, fits_: dict, path: Path, label: str = "DEM"
+               ) -> Path:
+    """Fig. 1: ``phi(n)`` with the inverse-logarithmic and stretched-exponential fits."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ax.plot(n, phi, "o", ms=3, label=label)
+    nn = np.logspace(0, np.log10(max(n.max(), 2)), 200)
+    for name, style in (("knight", "-"), ("stretched", "--")):
+        r = fits_.get(name)
+        if r is None or not r.success:
+            continue
+        ax.plot(nn, r.predict(nn), style,
+                label=f"{name}: $\\phi_f$ = {r['phi_f']:.4f}, "
+                      f"$\\chi^2_\\nu$ = {r.reduced_chi2:.2g}")
+    ax.set_xscale("log")
+    ax.set_xlabel("taps $n$")
+    ax.set_ylabel(r"packing fraction $\phi$ [1]")
+    ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def model_comparison(contacts, scores: Sequence, path: Path, exp_fit: dict | None = None,
+                     force_models: dict | None = None) -> Path:
+    """DEM against the trap model: ``F(t_w)``, ``omega_y(u)`` and normal-force distributions.
+
+    Parameters
+    ----------
+    contacts
+        :class:`taplab.analysis.model_compare.DEMContacts` (or None to draw F only).
+    scores
+        :class:`taplab.analysis.model_compare.ModelScore` objects to overlay on the DEM's F.
+    exp_fit
+        Output of ``check_exponential_yield`` (drawn on the omega panel).
+    force_models
+        ``{t_w: density on contacts.force_edges}`` from the model, if available.
+    """
+    from taplab.analysis.model_compare import smoothed_F
+
+    plt = _plt()
+    has_forces = contacts.force_counts is not None and contacts.force_edges is not None
+    has_depths = contacts.has_depths
+    ncol = 1 + has_depths + has_forces
+    fig, axes = plt.subplots(1, ncol, figsize=(5 * ncol, 4), squeeze=False)
+    axes = list(axes[0])
+    ax = axes.pop(0)
+    tw1 = contacts.tw + 1
+    ax.plot(tw1, np.where(contacts.F > 0, contacts.F, np.nan), ".", color="0.7", ms=3,
+            label="DEM, per tap")
+    grid = np.unique(np.round(np.logspace(0, np.log10(max(contacts.tw.max(), 1)), 15)))
+    ax.plot(grid + 1, smoothed_F(contacts.tw, contacts.F, grid), "ko", ms=4,
+            label="DEM, log-window mean")
+    for s in scores:
+        lab = s.name.replace("_", " ")
+        if "dsigma_over_sigma0" in s.params:
+            lab += fr", $\delta\sigma/\mu\sigma_0$ = {s.params['dsigma_over_sigma0']:.3g}"
+        ax.plot(tw1, s.F_model, "-", label=f"{lab} ($\\chi^2_\\nu$ = {s.reduced_chi2:.2g})")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("tap $t_w + 1$")
+    ax.set_ylabel("yield fraction per tap $F$ [1]")
+    ax.legend(fontsize=7)
+
+    if has_depths:
+        _omega_panel(axes.pop(0), contacts, exp_fit)
+    if has_forces:
+        _force_panel(plt, axes.pop(0), contacts, force_models)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _omega_panel(ax, contacts, exp_fit):
+    from taplab.analysis.model_compare import wilson_interval
+
+    om = contacts.omega
+    lo, hi = wilson_interval(contacts.n_yielded, contacts.n_in_bin)
+    u = contacts.depth / (contacts.mu * contacts.sigma0)
+    m = contacts.n_in_bin > 0
+    ax.errorbar(u[m], np.where(om[m] > 0, om[m], np.nan),
+                yerr=[np.clip(om[m] - lo[m], 0, None), hi[m] - om[m]], fmt="o", ms=4,
+                label="DEM (95 % Wilson)")
+    if exp_fit:
+        uu = np.linspace(0, u[m].max() if m.any() else 1, 100)
+        for key, style in (("fixed_amplitude", "-"), ("free_amplitude", "--")):
+            r = exp_fit.get(key, {})
+            if r.get("success"):
+                a = r.get("amplitude", 1.0)
+                ax.plot(uu, a * np.exp(-uu / r["dsigma_over_sigma0"]), style,
+                        label=fr"$A e^{{-u/\delta\sigma}}$, $\delta\sigma/\mu\sigma_0$ = "
+                              fr"{r['dsigma_over_sigma0']:.3g}, p = {r['p_value']:.2g}")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"trap depth $u / \mu\sigma_0 = (\mu\sigma_n - \sigma_t)/\mu\sigma_0$ [1]")
+    ax.set_ylabel(r"yield probability per tap $\omega_y$ [1]")
+    ax.legend(fontsize=7)
+
+
+def _force_panel(plt, ax, contacts, force_models):
+    e = contacts.force_edges / contacts.sigma0
+    ctr = 0.5 * (e[1:] + e[:-1])
+    w = np.diff(e)
+    cols = plt.cm.viridis(np.linspace(0, 0.85, len(contacts.force_tw)))
+    for tw, cnt, col in zip(contacts.force_tw, contacts.force_counts, cols, strict=True):
+        tot = cnt.sum()
+        if tot <= 0:
+            continue
+        ax.plot(ctr, np.where(cnt > 0, cnt / (tot * w), np.nan), "o", ms=3, color=col,
+                label=f"DEM $t_w$ = {int(tw)}")
+        if force_models and int(tw) in force_models:
+            ax.plot(ctr, force_models[int(tw)], "-", color=col, lw=1)
+    ax.set_yscale("log")
+    ax.set_xlabel(r"normal force $\sigma_n/\sigma_0$ [1]")
+    ax.set_ylabel(r"density $P(\sigma_n)$ [1/$\sigma_0$] (lines: model)")
+    ax.legend(fontsize=7)
