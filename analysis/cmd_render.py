@@ -44,6 +44,7 @@ class RunView:
     _h5: Any = field(default=None, repr=False)
     _params: dict | None = field(default=None, repr=False)
     _box: sc.Box | None = field(default=None, repr=False)
+    _yields: dict[int, Any] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         self.root = Path(self.root)
@@ -125,7 +126,7 @@ class RunView:
         return self._box
 
     def slid(self, tap: int, n_pairs: int) -> np.ndarray | None:
-        """The ``slid`` mask of the contacts of state ``tap`` from the contact analysis."""
+        """The ``slid`` mask of the pair contacts of state ``tap`` stored under /analysis."""
         for pattern in SLID_GROUPS:
             key = pattern.format(tap=tap)
             grp = self.h5.get(key)
@@ -135,11 +136,48 @@ class RunView:
             if ds is None:
                 continue
             mask = np.asarray(ds[()], dtype=bool)
-            if mask.shape != (n_pairs,):
-                raise DataError(f"{self.layout.h5}: {key}/slid has shape {mask.shape}, state "
+            if mask.shape[0] < n_pairs:
+                raise DataError(f"{self.layout.h5}: {key}/slid has {mask.shape[0]} rows, state "
                                 f"{tap:06d} has {n_pairs} pairs")
-            return mask
+            return mask[:n_pairs]
         return None
+
+    def yields(self, tap: int) -> tuple[int, Any]:
+        """Contacts lost, created and slid between the previous kept state and ``tap``.
+
+        Detected here with :func:`taplab.analysis.yields.detect_yields` (the same test as
+        ``taplab analyze``) when /analysis holds no mask; the material comes from
+        ``params["scene"]["beads"]``. Returns the previous state's tap and the events.
+        """
+        if tap in self._yields:
+            return self._yields[tap]
+        from taplab.analysis import yields
+        from taplab.analysis.contacts import Material
+
+        since = _previous(self, tap)
+        beads = self.params.get("scene", {}).get("beads", {})
+        try:
+            material = Material(float(beads["youngs_modulus_pa"]),
+                                float(beads["poisson_ratio"]), float(beads["friction"]))
+        except KeyError as exc:
+            raise DataError(f"{self.layout.params}: scene.beads lacks {exc.args[0]}, needed to "
+                            "tell slid contacts") from None
+        before = yields.from_h5(self.h5[f"states/{since:06d}"])
+        after = yields.from_h5(self.h5[f"states/{tap:06d}"])
+        need = {"history", "overlap", "force_normal", "id_mesh", "id_particle"}
+        if not (before.walls and after.walls and need <= set(before.walls)
+                and need <= set(after.walls)):
+            # Wall contacts without a tangential spring cannot be tested: pairs only.
+            before.walls = after.walls = None
+        box = self.box()
+        periodic = [a for a, w in ((0, "x_lo"), (1, "y_lo")) if w not in box.walls]
+        if before.box is None and periodic:
+            bounds = np.array([[box.lo[a], box.hi[a]] for a in range(3)])
+            for a in {0, 1, 2} - set(periodic):
+                bounds[a] = (-np.inf, np.inf)  # walled: no wrap along this axis
+            before.box = after.box = bounds
+        self._yields[tap] = (since, yields.detect_yields(before, after, material))
+        return self._yields[tap]
 
 
 def _span(taps: Sequence[int]) -> str:
@@ -394,13 +432,25 @@ def prepare(run: RunView, tap: int, opts: RenderOptions,
         else:
             n_pairs = len(run.read(tap, "pairs", "id_i"))
             slid = run.slid(tap, n_pairs)
-            if slid is None:
-                raise InputError("--scene", "sliding", "a run analysed by `taplab analyze` "
-                                 "(no slid-contact mask under /analysis for state "
-                                 f"{tap:06d})", source=str(run.layout.h5))
-            frame.slid = np.concatenate([slid, np.zeros(len(fn) - n_pairs, bool)])
-            frame.notes.append(f"slid: {int(slid.sum())} of {n_pairs} contacts "
-                               f"({100.0 * slid.mean() if n_pairs else 0.0:.2f} %)")
+            if slid is not None:
+                frame.slid = np.concatenate([slid, np.zeros(len(fn) - n_pairs, bool)])
+                source = "contact analysis in run.h5"
+            else:
+                since, ev = run.yields(tap)
+                if len(ev.slid) not in (n_pairs, len(fn)):
+                    raise DataError(f"{run.layout.h5}: state {tap:06d} has {len(fn)} contacts, "
+                                    f"the yield detection {len(ev.slid)}")
+                pad = np.zeros(len(fn) - len(ev.slid), bool)  # untested wall contacts
+                frame.slid = np.concatenate([ev.slid, pad])
+                frame.created = np.concatenate([ev.created, pad])
+                source = f"detected against state {since}"
+                if len(pad):
+                    source += " (pairs only)"
+            n = len(fn)
+            frame.notes.append(f"slid: {int(frame.slid.sum())} of {n} contacts "
+                               f"({100.0 * frame.slid.mean() if n else 0.0:.2f} %), {source}")
+            if frame.created is not None:
+                frame.notes.append(f"new: {int(frame.created.sum())} contacts")
     else:
         since = opts.since if opts.since is not None else _previous(run, tap)
         run.check_tap(since)

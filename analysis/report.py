@@ -284,9 +284,16 @@ the run directory; every figure is embedded.</p>
 {% endfor %}
 {% endmacro %}
 {% if params %}{{ show("Protocol and scene parameters (params.json)", params) }}{% endif %}
+
 {% if summary %}{{ show("Summary numbers (summary.json)", summary) }}{% endif %}
 {% for heading, figs in groups %}
-<h2>{{ heading }}</h2><div class="figs">
+<h2>{{ heading }}</h2>
+{% if heading == scenes_heading and scene_scales %}<p>Scenes are rendered off-screen by
+<code>taplab render</code>, clipped at mid-thickness of the cell (y), camera fixed by the cell
+walls. Colour scales are fixed over all kept states of the run, so frames compare:</p>
+<table>{% for k, v in scene_scales %}<tr><td class="key">{{ k }}</td><td>{{ v }}</td></tr>
+{% endfor %}</table>{% endif %}
+<div class="figs">
 {% for f in figs %}<figure><img src="{{ f.src }}" alt="{{ f.caption }}">
 <figcaption>{{ f.caption }} <code>figures/{{ f.path.as_posix() }}</code></figcaption></figure>
 {% endfor %}</div>
@@ -296,8 +303,9 @@ the run directory; every figure is embedded.</p>
 
 
 def _ordered_params(params: Mapping[str, Any]) -> dict[str, Any]:
-    # Protocol and scene first: they are what a reader checks before trusting a number.
-    first = [k for k in ("protocol", "scene") if k in params]
+    # Protocol (its stages) and scene first: what a reader checks before trusting a number.
+    first = [k for k in ("name", "description", "run_hash", "protocol", "stages", "scene")
+             if k in params]
     return {**{k: params[k] for k in first},
             **{k: v for k, v in params.items() if k not in first}}
 
@@ -314,7 +322,33 @@ def render_html(data: ReportData) -> str:
         notes=data.notes, run_attrs=[(k, fmt(v)) for k, v in data.run_attrs.items()],
         params=sections(_ordered_params(data.params)), summary=sections(data.summary),
         groups=data.grouped(),
+        scenes_heading=SCENES_HEADING, scene_scales=_scene_scales(data.root),
     )
+
+
+_SCALE_LABELS = {"force": ("normal force f_n", "N"), "speed": ("speed |v|", "m/s"),
+                 "displacement": ("displacement |u| (affine part removed)", "m"),
+                 "displacement_lab": ("displacement |u| (lab frame)", "m")}
+
+
+def _scene_scales(root: Path) -> list[tuple[str, str]]:
+    """The run-wide colour scales used by the rendered scenes, from their cache file."""
+    path = RunLayout(root).figures / "scenes" / "colour_ranges.json"
+    if not path.is_file():
+        return []
+    try:
+        cache = store.read_json(path)
+    except ValueError:
+        return []
+    rows = []
+    for key, (label, unit) in _SCALE_LABELS.items():
+        rng = cache.get(key)
+        if isinstance(rng, Mapping):
+            text = f"{fmt(rng.get('lo'))} … {fmt(rng.get('hi'))} {unit}"
+            if "mean" in rng:
+                text += f" (run mean {fmt(rng['mean'])} {unit})"
+            rows.append((label, text))
+    return rows
 
 
 def default_scenes(root: Path, size: tuple[int, int] = (800, 800),
@@ -339,10 +373,9 @@ def default_scenes(root: Path, size: tuple[int, int] = (800, 800),
         wanted: list[cr.RenderOptions] = [cr.RenderOptions("pile", "coordination", size=size),
                                           cr.RenderOptions("forces", size=size)]
         pairs = run.read(tap, "pairs", "id_i") if run.has(tap, "pairs", "id_i") else []
-        if run.slid(tap, len(pairs)) is not None:
+        # Slid contacts come from /analysis, or are detected against the previous state.
+        if len(taps) > 1 or run.slid(tap, len(pairs)) is not None:
             wanted.append(cr.RenderOptions("sliding", size=size))
-        else:
-            notes.append("no slid-contact mask under /analysis: sliding scene skipped")
         if len(taps) > 1:
             wanted.append(cr.RenderOptions("displacement", size=size))
         for opts in wanted:
@@ -355,7 +388,7 @@ def default_scenes(root: Path, size: tuple[int, int] = (800, 800),
             except sc.RenderUnavailable as exc:
                 notes.append(f"scenes not rendered: no off-screen OpenGL here ({exc})")
                 break
-            except TaplabError as exc:
+            except (TaplabError, ValueError) as exc:
                 notes.append(f"{opts.scene} scene not rendered: {exc}")
     return written, notes
 

@@ -170,6 +170,7 @@ class Frame:
     seg_j: np.ndarray | None = None           # (m, 3) m
     force_n: np.ndarray | None = None         # (m,) N, |f_n| per contact
     slid: np.ndarray | None = None            # (m,) bool, contact slid during this tap
+    created: np.ndarray | None = None         # (m,) bool, contact made during this tap
     displacement: np.ndarray | None = None    # (n, 3) m, since the previous kept state
     title: str = ""
     notes: list[str] = field(default_factory=list)

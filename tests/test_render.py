@@ -22,14 +22,16 @@ REF_DIR = Path(__file__).parent / "data" / "render_ref"
 
 
 def make_synthetic_run(root: Path, shape: tuple[int, int, int] = (6, 4, 8),
-                       taps: tuple[int, ...] = (0, 1, 2, 5), seed: int = 7) -> Path:
+                       taps: tuple[int, ...] = (0, 1, 2, 5), seed: int = 7,
+                       slid_mask: bool = True) -> Path:
     """Write a SYNTHETIC run directory following workflow/layout.py.
 
     Beads sit on a jittered simple-cubic lattice of spacing 2.1 R with radii R (1 ± 0.02) and
     jitter ±0.01 R, so no two overlap (2.1 R - 2 sqrt(3) 0.01 R > 2 x 1.02 R). "Contacts" join
     lattice neighbours; |f_n| is exponential with a mean growing with depth, like a pile under
     gravity. Between kept states each bead moves by an affine part (1e-4 strain) plus ~5 nm of
-    random motion. Ids are stored shuffled, and /analysis/slid marks ~5 % of the contacts.
+    random motion. Ids are stored shuffled, and /analysis/slid marks ~5 % of the contacts
+    (unless ``slid_mask`` is False).
     """
     rng = np.random.default_rng(seed)
     nx, ny, nz = shape
@@ -53,7 +55,9 @@ def make_synthetic_run(root: Path, shape: tuple[int, int, int] = (6, 4, 8),
     store.write_json_atomic(root / "params.json", {
         "synthetic": True,
         "protocol": {"name": "synthetic", "gentle_taps": max(taps), "amplitude_m": 50e-9},
-        "scene": {"cell": cell, "beads": {"diameter_m": 2 * RADIUS}},
+        "scene": {"cell": cell, "beads": {"diameter_m": 2 * RADIUS,
+                                     "youngs_modulus_pa": 1e7, "poisson_ratio": 0.25,
+                                     "friction": 0.5}},
     })
     store.write_json_atomic(root / "summary.json", {
         "n_particles": n, "phi_final": 0.52, "taps": [{"tap": t, "phi": 0.52} for t in taps]})
@@ -102,8 +106,9 @@ def make_synthetic_run(root: Path, shape: tuple[int, int, int] = (6, 4, 8),
             store.put(w, "force_normal", wf, "N")
             store.put(w, "force_tangential", np.zeros_like(wf), "N")
             store.put(w, "force", wf, "N")
-            a = h5.create_group(f"analysis/slid/{tap:06d}")
-            store.put(a, "slid", rng.random(len(pairs)) < 0.05, "1")
+            if slid_mask:
+                a = h5.create_group(f"analysis/slid/{tap:06d}")
+                store.put(a, "slid", rng.random(len(pairs)) < 0.05, "1")
     return root
 
 
