@@ -1,0 +1,220 @@
+"""Spectral solver of the mean-field trap model: quadrature, eigenmodes and exact kernels.
+
+The derivation is in :mod:`taplab.analysis.trap_model`. This module holds the numerics:
+
+* :func:`depth_quadrature` — graded Gauss-Legendre panels in the trap depth ``u``;
+* :func:`spectrum` — the modes ``(lam, w)`` of :math:`-\\mathrm{diag}(\\omega) + s s^T`;
+* :func:`evolve`, :func:`phi` — the exact time dependences in both clocks;
+* :func:`lanczos_reduce` — Gauss rules for a large discrete measure in :math:`-\\ln\\omega`,
+  so that general inputs (a 2D grid of cells) reduce to a few hundred nodes.
+
+Clocks: ``"continuous"`` evolves a mode of rate ``lam`` as :math:`e^{\\lambda t}`, ``"taps"``
+as :math:`(1+\\lambda)^n`; a contact of yield probability :math:`\\omega` survives as
+:math:`e^{-\\omega t}` or :math:`(1-\\omega)^n`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg, special
+
+CLOCKS = ("continuous", "taps")
+
+#: logarithms are floored here so that 0**0 = 1 and 0**n = 0 without NaN
+_LOG_FLOOR = -700.0
+
+
+def _log_factor(rate: np.ndarray, clock: str) -> np.ndarray:
+    """Log of the per-unit-time survival factor of a mode of (negative) rate ``rate``."""
+    rate = np.asarray(rate, float)
+    if clock == "continuous":
+        return rate
+    with np.errstate(divide="ignore"):
+        return np.maximum(np.log1p(np.maximum(rate, -1.0)), _LOG_FLOOR)
+
+
+def evolve(rate: np.ndarray, t: np.ndarray, clock: str) -> np.ndarray:
+    """``exp(rate t)`` (continuous) or ``(1 + rate)**t`` (taps), ``rate <= 0``, broadcast."""
+    return np.exp(_log_factor(rate, clock) * np.asarray(t, float))
+
+
+def phi(a: np.ndarray, b: np.ndarray, t: np.ndarray, clock: str) -> np.ndarray:
+    """Convolution of two modes: :math:`\\int_0^t e^{as}e^{b(t-s)}ds` or its discrete sum.
+
+    Continuous: :math:`(e^{at}-e^{bt})/(a-b)`; taps:
+    :math:`\\sum_{k=0}^{n-1}(1+a)^k(1+b)^{n-1-k} = ((1+a)^n-(1+b)^n)/(a-b)`. Both are written
+    as ``(largest mode) x (a ratio in [0, 1] or [0, n])`` so that they are positive and exact
+    when ``a`` and ``b`` coincide, for any ``t`` (no cancellation, no overflow).
+    """
+    t = np.asarray(t, float)
+    la = _log_factor(a, clock)
+    lb = _log_factor(b, clock)
+    hi = np.maximum(la, lb)
+    gap = np.abs(la - lb)
+    if clock == "continuous":
+        # t e^{hi t} (1 - e^{-gap t})/(gap t); exprel(-y) = (1 - e^{-y})/y
+        return t * np.exp(hi * t) * special.exprel(-gap * t)
+    # (1+a), (1+b) as exponentials of their logs: sum = e^{hi (n-1)} (1 - r^n)/(1 - r)
+    safe = np.where(gap > 0, gap, 1.0)
+    ratio = np.where(gap > 0, np.expm1(-safe * t) / np.expm1(-safe), t)
+    out = np.exp(hi * (t - 1.0)) * ratio
+    return np.where(t > 0, out, 0.0)
+
+
+@dataclass(frozen=True)
+class Spectrum:
+    """Modes of the rank-one-coupled loss matrix.
+
+    ``F(t) = sum_i w_i evolve(lam_i, t)`` is the yield frequency from the injection measure.
+
+    Attributes
+    ----------
+    lam
+        Mode rates, in ``[-max(omega), 0]``, ascending.
+    w
+        Mode weights ``(Q^T s)_i^2``, positive; their sum is ``F(0) = sum p omega``.
+    """
+
+    lam: np.ndarray
+    w: np.ndarray
+
+
+def spectrum(omega: np.ndarray, p: np.ndarray, conserved: bool = False) -> Spectrum:
+    """Eigen-decompose :math:`-\\mathrm{diag}(\\omega) + s s^T`, :math:`s = \\sqrt{p\\,\\omega}`.
+
+    This is :math:`D^{-1} A D` with :math:`A = -\\mathrm{diag}(\\omega) + p\\,\\omega^T` and
+    :math:`D = \\mathrm{diag}(\\sqrt{p/\\omega})`, so it shares the spectrum of ``A`` and is
+    symmetric: one LAPACK call gives real modes and positive weights. ``conserved`` says that
+    ``sum(p) = 1`` (no frozen reservoir), so that ``A`` has the exact eigenvalue 0 of mass
+    conservation: it is then set to 0, because an absolute round-off of 1e-16 on it would
+    show as a mass defect of 1e-16 t at large t.
+    """
+    omega = np.asarray(omega, float)
+    s = np.sqrt(np.asarray(p, float) * omega)
+    mat = np.diag(-omega) + np.outer(s, s)
+    lam, q = linalg.eigh(mat, driver="evd", check_finite=False)
+    w = (q.T @ s) ** 2
+    # the exact rates lie in [-max omega, 0]; round-off must not create growth or overshoot
+    lam = np.clip(lam, -float(omega.max(initial=1.0)), 0.0)
+    if conserved and lam.size:
+        lam[-1] = 0.0
+    return Spectrum(lam=lam, w=w)
+
+
+def yield_from_injection(spec: Spectrum, t: np.ndarray, clock: str) -> np.ndarray:
+    """``F(t)`` when the initial state equals the injection measure (a positive sum)."""
+    t = np.atleast_1d(np.asarray(t, float))
+    return evolve(spec.lam[None, :], t[:, None], clock) @ spec.w
+
+
+def renewal_integral(spec: Spectrum, omega: np.ndarray, t: np.ndarray, clock: str,
+                     chunk: int = 4096) -> np.ndarray:
+    """:math:`G(\\omega, t) = \\int_0^t F(s) S_\\omega(t-s) ds` for every ``omega`` x ``t``.
+
+    The density of contacts re-injected at a point of yield probability ``omega`` is
+    ``P_rej G``. Returns shape ``(len(t), len(omega))``.
+    """
+    t = np.atleast_1d(np.asarray(t, float))
+    omega = np.atleast_1d(np.asarray(omega, float))
+    out = np.empty((t.size, omega.size))
+    for lo in range(0, omega.size, chunk):
+        om = omega[lo:lo + chunk]
+        k = phi(spec.lam[None, None, :], -om[None, :, None], t[:, None, None], clock)
+        out[:, lo:lo + chunk] = k @ spec.w
+    return out
+
+
+def gauss_panels(edges: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights, ``n`` per panel between consecutive ``edges``."""
+    x, wx = np.polynomial.legendre.leggauss(n)
+    a = edges[:-1, None]
+    h = np.diff(edges)[:, None]
+    nodes = a + 0.5 * h * (x[None, :] + 1.0)
+    weights = 0.5 * h * wx[None, :]
+    return nodes.ravel(), weights.ravel()
+
+
+def depth_edges(dsigma: float, scale: float, u_max: float, panel: float = 1.0,
+                grading: float = 0.15, floor: float = 1e-15, graded: bool = True
+                ) -> np.ndarray:
+    """Panel edges on ``[0, u_max]`` for integrands smooth on ``min(dsigma, scale)``.
+
+    Uniform panels of width ``panel * min(dsigma, scale)`` resolve both the yield factor
+    (scale ``dsigma`` in ``u``) and the rejuvenated density (scale ``scale = mu sigma0``);
+    beyond a few ``scale`` the density is a smooth exponential tail and the panels widen
+    geometrically. Toward ``u = 0`` the panels shrink geometrically (ratio ``grading``) down to
+    ``floor`` times the panel width, which integrates the logarithmic singularity of
+    :math:`E_1` to round-off with a fixed number of nodes per panel (``graded=False`` for
+    integrands that are smooth at ``u = 0``).
+    """
+    h = panel * min(dsigma, scale)
+    if u_max <= h:
+        h = u_max
+    k = int(np.ceil(np.log(floor) / np.log(grading))) if graded else 0
+    inner = h * grading ** np.arange(k, 0, -1)
+    edges = [0.0, *inner.tolist(), h]
+    u = h
+    while u < u_max:
+        # in the smooth exponential tail of E1 the panels may widen, up to the yield scale
+        width = h if u < 4 * scale else min(panel * dsigma, h + 0.5 * (u - 4 * scale))
+        u = min(u + width, u_max)
+        edges.append(u)
+    return np.asarray(edges)
+
+
+def lanczos_reduce(z: np.ndarray, mass: np.ndarray, edges: np.ndarray, n: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Replace a discrete measure ``mass`` at points ``z`` by ``n``-point Gauss rules per panel.
+
+    Within each panel of ``edges`` the Lanczos recurrence on :math:`\\mathrm{diag}(z)` started
+    from :math:`\\sqrt{mass}` gives the Jacobi matrix of the measure; its eigenvalues and the
+    squared first components are the Gauss nodes and (positive) weights, exact for polynomials
+    of degree ``2n - 1`` in ``z`` and conserving the panel's mass. Panels holding no more than
+    ``n`` points are kept as they are.
+    """
+    out_z: list[np.ndarray] = []
+    out_m: list[np.ndarray] = []
+    which = np.searchsorted(edges, z, side="right") - 1
+    for k in np.unique(which):
+        sel = which == k
+        zk, mk = z[sel], mass[sel]
+        total = mk.sum()
+        if zk.size <= n or total <= 0:
+            out_z.append(zk)
+            out_m.append(mk)
+            continue
+        nodes, weights = gauss_from_measure(zk, mk / total, n)
+        out_z.append(nodes)
+        out_m.append(weights * total)
+    return np.concatenate(out_z), np.concatenate(out_m)
+
+
+def gauss_from_measure(z: np.ndarray, m: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n``-point Gauss rule (nodes, weights summing to one) of the discrete measure ``m``."""
+    centre = np.sum(m * z)
+    spread = np.sqrt(np.sum(m * (z - centre) ** 2))
+    if spread <= 1e-14 * max(1.0, abs(centre)):
+        return np.array([centre]), np.array([1.0])
+    y = (z - centre) / spread  # well-scaled recurrence
+    basis = np.zeros((n, z.size))
+    basis[0] = np.sqrt(m)
+    alpha = np.zeros(n)
+    beta = np.zeros(max(n - 1, 0))
+    size = n
+    for j in range(n):
+        v = y * basis[j]
+        alpha[j] = basis[j] @ v
+        # full re-orthogonalisation: n is small, and it keeps the weights positive and exact
+        v -= basis[: j + 1].T @ (basis[: j + 1] @ v)
+        v -= basis[: j + 1].T @ (basis[: j + 1] @ v)
+        if j + 1 < n:
+            b = np.linalg.norm(v)
+            if b < 1e-12:
+                size = j + 1
+                break
+            beta[j] = b
+            basis[j + 1] = v / b
+    theta, vec = linalg.eigh_tridiagonal(alpha[:size], beta[: size - 1])
+    return centre + spread * theta, vec[0] ** 2
