@@ -1,0 +1,33 @@
+"""``taplab deck PROTOCOL --out DIR``: render decks and meshes without running anything."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "deck", help="render the LIGGGHTS decks and cell mesh of a protocol (nothing runs)",
+        description="Write, for each stage, the deck of its first segment and the cell mesh, "
+        "plus params.json with every input and derived number, into DIR. Decks are plain text: "
+        "read them, diff them, run them by hand with 'liggghts -in deck.in'.")
+    p.add_argument("protocol", help="protocol file (.toml) or shipped protocol name")
+    p.add_argument("--out", type=Path, required=True, help="directory to write into")
+    p.add_argument("--np", type=int, default=1, help="MPI ranks the decks are written for")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    from taplab.workflow import protocol, render_all, store
+
+    proto = protocol.read(args.protocol)
+    files = render_all.render(proto, np_ranks=args.np)
+    for rel, text in files.items():
+        target = args.out / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(text)
+    store.write_json_atomic(args.out / "params.json", proto.as_dict())
+    for rel in files:
+        print(args.out / rel)
+    return 0

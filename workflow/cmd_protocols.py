@@ -1,0 +1,32 @@
+"""``taplab protocols``: list the shipped protocols, or check a protocol file."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("protocols", help="list shipped protocols, or validate a protocol file",
+                       description="Without argument, list the shipped protocols with their "
+                       "stages. With a file, validate it and print its parameters (inputs and "
+                       "derived numbers: time step, Gamma of each stage, bead count) as JSON.")
+    p.add_argument("protocol", nargs="?", help="protocol file or name to validate and show")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    import json
+
+    from taplab.workflow import protocol
+
+    if args.protocol:
+        print(json.dumps(protocol.read(args.protocol).as_dict(), indent=2))
+        return 0
+    for name, path in sorted(protocol.shipped().items()):
+        proto = protocol.read(str(path))
+        stages = ", ".join(f"{s.kind}" + (f"({s.taps})" if hasattr(s, "taps") else "")
+                           for s in proto.stages)
+        print(f"{name:18s} {proto.scene.cell.count(proto.scene.beads):6d} beads  {stages}")
+        if proto.description:
+            print(f"{'':18s} {proto.description.splitlines()[0]}")
+    return 0

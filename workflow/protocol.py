@@ -1,0 +1,223 @@
+"""A tapping protocol: a scene and a sequence of stages, read from TOML and validated.
+
+Stages (``kind``):
+
+``prepare``  insert beads at random in the window and let them sediment into a loose pack
+``compact``  strong taps until the packing fraction reaches ``target_phi`` (or ``max_taps``)
+``gentle``   ``taps`` gentle taps with an observation schedule
+``reset``    ``taps`` strong taps
+
+Each stage starts from the state the previous one left. A protocol's identity is the SHA-256 of
+its canonical JSON inputs (name and description excluded), so that a run directory is keyed by
+what was computed, not by what it was called.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import tomllib
+from taplab.workflow import schedule
+from taplab.workflow.errors import ConfigError, InputError
+from taplab.workflow.fields import inputs_only, load, spec, to_dict
+from taplab.workflow.scene import Scene
+
+
+@dataclass(frozen=True)
+class Prepare:
+    """Random insertion then sedimentation to rest: the loose initial pack.
+
+    Real sedimentation of the 3 cm pile takes ~20 s of simulated time. Here the beads start at
+    ``insert_phi`` just above the window's floor and fall with a Stokes drag reduced by
+    ``drag_scale`` (terminal speed 1 / drag_scale times the real one, still overdamped impacts),
+    then relax with the full drag until quiet. The resulting phi is reported.
+    """
+
+    kind: str = spec("prepare", choices=("prepare",))
+    seed: int = spec(15485863, lo=10001, hi=2**31 - 1, doc="insertion seed (LIGGGHTS wants a "
+                     "prime > 10000; the next prime is used)")
+    insert_phi: float = spec(0.3, lo=0.01, hi=0.45, doc="packing fraction of the random "
+                             "insertion region")
+    drag_scale: float = spec(0.05, lo=0.0, hi=1.0, doc="Stokes drag during the fall, as a "
+                             "fraction of the real one")
+    settle_max_s: float = spec(0.5, "s", lo=0.0, lo_open=True, hi=100.0,
+                               doc="cap on the simulated settling time")
+
+    def validate(self, path: str, source: str | None) -> None:
+        return None
+
+
+@dataclass(frozen=True)
+class TapStage:
+    """A sequence of taps of one amplitude (compact, gentle or reset)."""
+
+    kind: str = spec("gentle", choices=("compact", "gentle", "reset"))
+    amplitude_m: float = spec(50e-9, "m", lo=0.0, lo_open=True, hi=1e-3,
+                              doc="cell displacement amplitude (half peak-to-peak)",
+                              source="paper: 50 nm gentle, 300 nm strong")
+    taps: int = spec(10, lo=0, hi=10_000_000, doc="number of taps (for compact: the cap)")
+    target_phi: float | None = spec(None, lo=0.3, hi=0.76, doc="compact only: stop once "
+                                    "phi_surface >= target_phi (checked every check_every taps)")
+    check_every: int = spec(1, lo=1, hi=100000, doc="compact only: taps between phi checks")
+    keep_particles: str = spec("all", doc="schedule of kept particle states (see schedule.py)")
+    keep_contacts: str = spec("all", doc="schedule of kept contact states")
+    restart_every: int = spec(25, lo=1, hi=10_000_000, doc="taps per LIGGGHTS process: a "
+                              "restart file is written after each, and a resumed run restarts "
+                              "from the last one")
+
+    def validate(self, path: str, source: str | None) -> None:
+        if self.target_phi is not None and self.kind != "compact":
+            raise InputError(f"{path}.target_phi", self.target_phi,
+                             "only for kind = 'compact'", source)
+        for name in ("keep_particles", "keep_contacts"):
+            schedule.parse(getattr(self, name), max(self.taps, 1), f"{path}.{name}", source)
+
+    def kept(self, which: str) -> list[int]:
+        """1-based taps of this stage whose particle or contact state is kept."""
+        text = self.keep_particles if which == "particles" else self.keep_contacts
+        return schedule.parse(text, self.taps)
+
+
+Stage = Prepare | TapStage
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A named sequence of stages on one scene."""
+
+    name: str = spec("unnamed")
+    description: str = spec("")
+    scene: Scene = field(default_factory=Scene)
+    stages: list[Any] = field(default_factory=list)
+
+    def validate(self, path: str, source: str | None) -> None:
+        if not self.stages:
+            raise InputError("stages", [], "at least one stage", source)
+        if not isinstance(self.stages[0], Prepare):
+            raise InputError("stages[0].kind", getattr(self.stages[0], "kind", None),
+                             "'prepare' (a protocol starts from a prepared pack)", source)
+        for i, st in enumerate(self.stages[1:], start=1):
+            if isinstance(st, Prepare):
+                raise InputError(f"stages[{i}].kind", "prepare",
+                                 "'compact', 'gentle' or 'reset' after the first stage", source)
+
+    # -- identity ----------------------------------------------------------------------
+    def inputs(self) -> dict[str, Any]:
+        """Canonical inputs (no derived values, no name/description)."""
+        return {"scene": inputs_only(self.scene),
+                "stages": [inputs_only(s) for s in self.stages]}
+
+    def run_hash(self) -> str:
+        return digest(self.inputs())
+
+    def stage_hash(self, index: int) -> str:
+        """Hash of the scene and stages 0..index: equal for protocols sharing that prefix."""
+        return digest({"scene": inputs_only(self.scene),
+                       "stages": [inputs_only(s) for s in self.stages[: index + 1]]})
+
+    def as_dict(self) -> dict[str, Any]:
+        """Inputs plus derived values, as written to ``params.json``."""
+        scene = to_dict(self.scene)
+        scene["cell"].update(self.scene.cell.derived_for(self.scene.beads))
+        scene["derived"] = {k: v for k, v in self.scene.derived().items() if k != "cell"}
+        stages = []
+        for st in self.stages:
+            d = to_dict(st)
+            if isinstance(st, TapStage):
+                d["gamma"] = self.scene.vibration.gamma(st.amplitude_m)
+                d["peak_acceleration_m_s2"] = self.scene.vibration.peak_acceleration(
+                    st.amplitude_m)
+            stages.append(d)
+        return {"name": self.name, "description": self.description, "scene": scene,
+                "stages": stages, "run_hash": self.run_hash()}
+
+    def stage_names(self) -> list[str]:
+        return [s.kind for s in self.stages]
+
+
+def digest(obj: Any) -> str:
+    """SHA-256 (first 16 hex digits) of the canonical JSON of ``obj``."""
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _load_stage(i: int, data: Any, source: str | None) -> Stage:
+    path = f"stages[{i}]"
+    if not isinstance(data, dict):
+        raise InputError(path, data, "a table with a 'kind' key", source)
+    kind = data.get("kind")
+    if kind == "prepare":
+        return load(Prepare, data, path, source)
+    if kind in ("compact", "gentle", "reset"):
+        return load(TapStage, data, path, source)
+    raise InputError(f"{path}.kind", kind, "one of 'prepare', 'compact', 'gentle', 'reset'",
+                     source)
+
+
+def from_dict(data: Any, source: str | None = None) -> Protocol:
+    """Build and validate a :class:`Protocol` from a parsed TOML document."""
+    if not isinstance(data, dict):
+        raise InputError("<top>", data, "a TOML document", source)
+    raw_stages = data.get("stages", [])
+    if not isinstance(raw_stages, list):
+        raise InputError("stages", raw_stages, "an array of tables ([[stages]])", source)
+    stages = [_load_stage(i, s, source) for i, s in enumerate(raw_stages)]
+    rest = {k: v for k, v in data.items() if k != "stages"}
+    unknown = sorted(set(rest) - {"name", "description", "scene"})
+    if unknown:
+        raise InputError(unknown[0], rest[unknown[0]],
+                         "no such key; known keys: description, name, scene, stages", source)
+    scene = load(Scene, rest.get("scene", {}), "scene", source)
+    name = rest.get("name", "unnamed")
+    desc = rest.get("description", "")
+    for key, val in (("name", name), ("description", desc)):
+        if not isinstance(val, str):
+            raise InputError(key, val, "a string", source)
+    proto = Protocol(name=name, description=desc, scene=scene, stages=stages)
+    proto.validate("", source)
+    return proto
+
+
+def shipped() -> dict[str, Path]:
+    """Protocol files shipped in ``taplab.inputs/protocols`` by name."""
+    root = resources.files("taplab.inputs") / "protocols"
+    return {Path(p.name).stem: Path(str(p)) for p in root.iterdir() if p.name.endswith(".toml")}
+
+
+def resolve(name_or_path: str) -> Path:
+    """A protocol file from a path, or the name of a shipped protocol."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.exists():
+            raise ConfigError(f"protocol file {p} does not exist")
+        return p
+    table = shipped()
+    if name_or_path in table:
+        return table[name_or_path]
+    raise ConfigError(f"no protocol file {name_or_path!r} and no shipped protocol of that name "
+                      f"(shipped: {', '.join(sorted(table))})")
+
+
+def read(name_or_path: str) -> Protocol:
+    """Read and validate a protocol file (or shipped protocol name)."""
+    path = resolve(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("<toml>", str(path), f"valid TOML ({exc})", str(path)) from None
+    except UnicodeDecodeError:
+        raise InputError("<toml>", str(path), "a UTF-8 text file", str(path)) from None
+    return from_dict(data, str(path))
+
+
+def replace_stage(proto: Protocol, index: int, **changes: Any) -> Protocol:
+    """A copy of ``proto`` with stage ``index`` changed (for tests and benchmarks)."""
+    stages = list(proto.stages)
+    stages[index] = dataclasses.replace(stages[index], **changes)
+    return dataclasses.replace(proto, stages=stages)

@@ -1,0 +1,94 @@
+"""A run directory: its identity (params.json), its lock, and what is already finished.
+
+The directory is keyed by the hash of the protocol's inputs. Opening an existing directory with
+other parameters is refused with the list of keys that differ; a second process on the same
+directory is refused by an advisory lock (``fcntl.flock``), released by the kernel if the
+holder dies.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from taplab.workflow import store
+from taplab.workflow.errors import ConfigError, InputError
+from taplab.workflow.layout import RunLayout
+from taplab.workflow.protocol import Protocol
+
+
+def _flatten(obj: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(obj, dict):
+        out: dict[str, Any] = {}
+        for k, v in obj.items():
+            out.update(_flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+        return out
+    if isinstance(obj, list):
+        out = {f"{prefix}.length": len(obj)} if prefix else {}
+        for i, v in enumerate(obj):
+            out.update(_flatten(v, f"{prefix}[{i}]"))
+        return out
+    return {prefix: obj}
+
+
+def differing_keys(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
+    """Dotted keys whose values differ between two nested mappings."""
+    fa, fb = _flatten(a), _flatten(b)
+    return sorted(k for k in set(fa) | set(fb) if fa.get(k, "<absent>") != fb.get(k, "<absent>"))
+
+
+class RunDir:
+    """One run directory bound to one protocol."""
+
+    def __init__(self, root: Path, proto: Protocol):
+        self.layout = RunLayout(Path(root))
+        self.proto = proto
+
+    @property
+    def root(self) -> Path:
+        return self.layout.root
+
+    def prepare(self) -> None:
+        """Create the directory and params.json, or check that it belongs to this protocol."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        params = self.proto.as_dict()
+        params["inputs"] = self.proto.inputs()
+        if self.layout.params.exists():
+            old = store.read_json(self.layout.params)
+            if old.get("run_hash") != params["run_hash"]:
+                diff = differing_keys(old.get("inputs", {}), params["inputs"])
+                shown = ", ".join(diff[:8]) + (" ..." if len(diff) > 8 else "")
+                raise InputError("--out", str(self.root),
+                                 "an empty directory or one holding a run of the same "
+                                 f"parameters (this one differs in: {shown})")
+            return
+        store.write_json_atomic(self.layout.params, params)
+
+    @contextlib.contextmanager
+    def locked(self) -> Iterator[None]:
+        """Hold the run's lock; refuse if another process holds it."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        fh = open(self.layout.lock, "a+")
+        try:
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                fh.seek(0)
+                holder = fh.read().strip() or "unknown"
+                raise ConfigError(f"another taplab process (pid {holder}) is working on "
+                                  f"{self.root}; wait for it or stop it first") from None
+            fh.seek(0)
+            fh.truncate()
+            fh.write(str(os.getpid()))
+            fh.flush()
+            yield
+        finally:
+            with contextlib.suppress(OSError):
+                fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+            fh.close()
+            with contextlib.suppress(OSError):
+                self.layout.lock.unlink()
