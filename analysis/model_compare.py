@@ -308,7 +308,8 @@ class ModelScore:
     F_model
         Model yield fraction at the DEM's ``tw``.
     chi2, dof
-        Binomial chi-square of the DEM yields against the model and its degrees of freedom.
+        Binomial deviance of the DEM's yield counts against the model (a chi-square for
+        large counts) and its degrees of freedom.
     rms_log
         Rms of ``ln(F_dem_smoothed / F_model)`` over the log-spaced ``t_w`` (a scale-free
         distance: 0.1 is a 10 % typical mismatch).
@@ -335,14 +336,32 @@ class ModelScore:
                 "reduced_chi2": self.reduced_chi2, "rms_log_F": self.rms_log, **self.params}
 
 
+def binomial_deviance(F: ArrayLike, n: ArrayLike, F_model: ArrayLike) -> NDArray[np.float64]:
+    """Per-tap binomial deviance ``-2 ln(L / L_saturated)`` of yield fractions ``F`` on ``n``.
+
+    Minimising its sum is maximum likelihood (unbiased, unlike least squares weighted by the
+    data's own errors, which favours taps that happened to yield less); for large counts it
+    is the Pearson chi-square, so its sum is read against ``dof`` the same way.
+    """
+    F = np.clip(np.asarray(F, float), 0.0, 1.0)
+    n = np.asarray(n, float)
+    Fm = np.clip(np.asarray(F_model, float), 1e-300, 1 - 1e-15)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(F > 0, F * np.log(F / Fm), 0.0)
+        b = np.where(F < 1, (1 - F) * np.log((1 - F) / (1 - Fm)), 0.0)
+    return 2.0 * n * (a + b)
+
+
 def _score(name: str, c: DEMContacts, F_model: NDArray, n_params: int, params: dict
            ) -> ModelScore:
     Fm = np.clip(np.asarray(F_model, float), 1e-300, 1.0)
-    chi2 = float(np.sum(((c.F - Fm) / c.F_err) ** 2))
+    chi2 = float(np.sum(binomial_deviance(c.F, c.n_contacts, Fm)))
     grid = np.unique(np.round(np.logspace(0, np.log10(max(c.tw.max(), 1)), 12)))
+    # Both sides averaged over the same log-windows: F is convex in t_w, so a window mean
+    # compared with a point value would show a bias of several percent that is not a misfit.
     Fs = smoothed_F(c.tw, c.F, grid)
-    Fg = np.interp(grid, c.tw, Fm)
-    ok = np.isfinite(Fs) & (Fs > 0)
+    Fg = smoothed_F(c.tw, Fm, grid)
+    ok = np.isfinite(Fs) & (Fs > 0) & (Fg > 0)
     rms = float(np.sqrt(np.mean(np.log(Fs[ok] / Fg[ok]) ** 2))) if ok.any() else float("nan")
     return ModelScore(name, c.tw, Fm, chi2, len(c.F) - n_params, rms, params)
 
@@ -420,9 +439,11 @@ def fit_paper_model(c: DEMContacts, clock: str = TAPS, fit_time_scale: bool = Fa
     """Fit the paper's forms to the DEM's ``F(t_w)``.
 
     Free parameters: ``x = dsigma / (mu sigma0)`` and, if ``fit_time_scale``, the number of
-    taps per model time unit ``s`` (model time ``t = t_w / s``). Binomial chi-square is
-    minimised over ``ln x`` (and ``ln s``); the 1-sigma error of ``x`` comes from the curvature
-    of the chi-square, scaled by the reduced chi-square when that exceeds one.
+    taps per model time unit ``s`` (model time ``t = t_w / s``). The binomial deviance of the
+    per-tap yield counts (:func:`binomial_deviance`) is minimised over ``ln x`` (and ``ln s``):
+    maximum likelihood. The 1-sigma error of ``x`` comes from its curvature, scaled by the
+    deviance per degree of freedom when that exceeds one (over-dispersed yields: taps are not
+    independent draws when avalanches of slips happen).
 
     Parameters
     ----------
@@ -440,9 +461,8 @@ def fit_paper_model(c: DEMContacts, clock: str = TAPS, fit_time_scale: bool = Fa
     def chi2(params):
         ln_x = params[0]
         s = np.exp(params[1]) if fit_time_scale else 1.0
-        Fm = np.clip(F_of(float(np.exp(ln_x)), _solver_times(c.tw, clock, s), clock),
-                     1e-300, 1)
-        return float(np.sum(((c.F - Fm) / c.F_err) ** 2))
+        Fm = F_of(float(np.exp(ln_x)), _solver_times(c.tw, clock, s), clock)
+        return float(np.sum(binomial_deviance(c.F, c.n_contacts, Fm)))
 
     # Coarse scan in ln x first: chi2 is far from quadratic across the glass transition.
     scan = np.linspace(np.log(1e-3), np.log(10.0), 17)

@@ -1,0 +1,109 @@
+"""The trap model against synthetic DEM measurements whose parameters are known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import special
+from taplab.analysis import model_compare as mc
+from taplab.workflow.errors import InputError
+
+trap_model = pytest.importorskip("taplab.analysis.trap_model")
+
+
+def _paper_F(x, tw):
+    return trap_model.TrapModel(x, 1.0, 1.0).solve(tw, clock="taps").F
+
+
+def test_dsigma_recovered_from_binomial_yields():
+    # F(t_w) of the paper's model at x = dsigma/(mu sigma0) = 0.05 over 300 taps, then each
+    # tap's yield count drawn binomially on 20000 contacts, as a DEM pack would give.
+    rng = np.random.default_rng(1)
+    x, n_c = 0.05, 20000
+    tw = np.arange(300.0)
+    F = rng.binomial(n_c, _paper_F(x, tw)) / n_c
+    c = mc.DEMContacts(tw=tw, F=F, n_contacts=np.full(tw.size, n_c), sigma0=2e-4, mu=0.5)
+    s = mc.fit_paper_model(c)
+    lo, hi = s.params["dsigma_over_sigma0_ci95"]
+    # 300 taps with ~1 % binomial noise each pin x to ~1 %: 5 % is several sigma, and the 95 %
+    # interval must hold the truth. chi2/dof of the true model: 1 +- 0.08 (sqrt(2/299)).
+    assert s.params["dsigma_over_sigma0"] == pytest.approx(x, rel=0.05)
+    assert lo <= x <= hi
+    assert 0.7 < s.reduced_chi2 < 1.3
+    # dsigma in newtons carries the DEM's mu sigma0 back.
+    assert s.params["dsigma_N"] == pytest.approx(s.params["dsigma_over_sigma0"] * 1e-4)
+
+
+def test_parameter_free_prediction_reproduces_the_model_from_its_own_tables():
+    # Depth statistics that the paper's model itself would produce: omega = exp(-u/dsigma)
+    # exactly per bin and rho_rej = E1(u)/1 (its depth marginal). Fed back through the table
+    # interface, the prediction must agree with the paper's solution up to the binning.
+    x = 0.1
+    edges = np.concatenate([[0.0], np.geomspace(1e-4, 5.0, 200)])
+    u = 0.5 * (edges[1:] + edges[:-1])
+    n_bin = np.full(u.size, 1e6)
+    rho = special.exp1(u)
+    tw = np.arange(200.0)
+    c = mc.DEMContacts(tw=tw, F=_paper_F(x, tw), n_contacts=np.full(tw.size, 1e5),
+                       sigma0=1.0, mu=1.0, depth_edges=edges, n_in_bin=n_bin,
+                       n_yielded=n_bin * np.exp(-u / x), rho_rej=rho)
+    s = mc.predict_parameter_free(c)
+    # 200 geometric bins resolve the log-singular E1 near u = 0; the mass beyond u = 5
+    # (1e-4) never yields within 200 taps. Seen: 0.4 % worst error; 2 % bounds the binning.
+    assert s.rms_log < 0.02
+    assert np.max(np.abs(np.log(s.F_model / c.F))) < 0.02
+
+
+def test_exponential_yield_recovered_and_a_gaussian_rejected():
+    rng = np.random.default_rng(2)
+    edges = np.linspace(0, 1.0, 21)
+    u = 0.5 * (edges[1:] + edges[:-1])
+    n = np.full(u.size, 4000)
+    ds = 0.12
+    k = rng.binomial(n, np.exp(-u / ds))
+    base = dict(tw=np.arange(3.0), F=np.full(3, 0.1), n_contacts=np.full(3, 1e4), sigma0=1.0,
+                mu=1.0, depth_edges=edges, rho_rej=np.ones(u.size))
+    r = mc.check_exponential_yield(mc.DEMContacts(n_in_bin=n, n_yielded=k, **base))
+    f = r["fixed_amplitude"]
+    # 4000 contacts per bin: dsigma to ~1 %; 5 % is a safe multiple of it.
+    assert f["dsigma_over_sigma0"] == pytest.approx(ds, rel=0.05)
+    assert f["dsigma_over_sigma0_ci95"][0] <= ds <= f["dsigma_over_sigma0_ci95"][1]
+    assert r["holds"]
+    k2 = rng.binomial(n, np.exp(-((u / 0.3) ** 2)))
+    r2 = mc.check_exponential_yield(mc.DEMContacts(n_in_bin=n, n_yielded=k2, **base))
+    # A Gaussian decay on 80000 contacts is rejected by the chi-square at any sane level.
+    assert not r2["holds"]
+
+
+def test_uniform_tangential_check():
+    rng = np.random.default_rng(3)
+    assert mc.check_uniform_tangential(rng.random(5000))["holds"]
+    # sqrt of a uniform has density 2r: mean 2/3 and KS distance 1/4 from the uniform law.
+    r = mc.check_uniform_tangential(np.sqrt(rng.random(5000)))
+    assert not r["holds"] and r["mean"] == pytest.approx(2 / 3, abs=0.02)
+    with pytest.raises(InputError):
+        mc.check_uniform_tangential([0.5])
+
+
+def test_tau_proportional_to_inverse_F_detected():
+    tw_all = np.arange(0, 3000.0)
+    F = 0.3 / (1 + tw_all)
+    tw = np.array([1, 3, 10, 30, 100, 300, 1000.0])
+    tau = 2.0 / mc.smoothed_F(tw_all, F, tw)
+    r = mc.check_tau_tracks_inverse_F(tw, tau, 0.05 * tau, tw_all, F)
+    # tau is 2/F by construction: gamma = 1 to round-off of the log fit.
+    assert r["gamma"] == pytest.approx(1.0, abs=1e-9)
+    assert r["holds"]
+
+
+def test_time_scale_needs_continuous_clock():
+    c = mc.DEMContacts(tw=np.arange(5.0), F=np.full(5, 0.1), n_contacts=np.full(5, 100.0))
+    with pytest.raises(InputError, match="continuous"):
+        mc.fit_paper_model(c, clock="taps", fit_time_scale=True)
+
+
+def test_wilson_interval_contains_zero_count():
+    lo, hi = mc.wilson_interval([0, 50], [100, 100])
+    # k = 0 of 100: [0, 3.7 %] (z^2/(n + z^2)); k = 50: 50 % +- 9.6 %.
+    assert lo[0] == 0 and hi[0] == pytest.approx(0.037, abs=0.001)
+    assert lo[1] == pytest.approx(0.404, abs=0.002) and hi[1] == pytest.approx(0.596, abs=0.002)
