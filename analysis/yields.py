@@ -43,6 +43,9 @@ SLIP_TOLERANCE = 1e-2
 
 _ID_BITS = 32
 
+#: The fitted dsigma / <sigma_n> is kept within exp(+-LN_DS_BOUND).
+LN_DS_BOUND = 12.0
+
 
 @dataclass
 class ContactState:
@@ -61,6 +64,8 @@ class ContactState:
     box
         (3, 2) box bounds, used for particles that cross a periodic boundary; ``None`` to
         estimate the periods from the extent of the pack.
+    period
+        (3,) period of each axis, ``inf`` where not periodic; takes precedence over ``box``.
     """
 
     particle_id: np.ndarray
@@ -69,6 +74,7 @@ class ContactState:
     pairs: Mapping[str, np.ndarray]
     walls: Mapping[str, np.ndarray] | None = None
     box: np.ndarray | None = None
+    period: np.ndarray | None = None
 
     def __post_init__(self):
         order = np.argsort(np.asarray(self.particle_id, np.int64), kind="stable")
@@ -99,7 +105,7 @@ class ContactState:
         return k
 
 
-def from_h5(group) -> ContactState:
+def from_h5(group, period: np.ndarray | None = None) -> ContactState:
     """Build a :class:`ContactState` from a ``/states/TTTTTT`` group of ``run.h5``."""
     def cols(name):
         if name not in group:
@@ -120,7 +126,7 @@ def from_h5(group) -> ContactState:
             box = b if b.shape == (3, 2) else b.T if b.shape == (2, 3) else None
             if box is not None:
                 break
-    return ContactState(p["id"], p["position"], p["radius"], pairs, cols("walls"), box)
+    return ContactState(p["id"], p["position"], p["radius"], pairs, cols("walls"), box, period)
 
 
 def pair_keys(pairs: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -204,7 +210,10 @@ def _cross_rows(n: np.ndarray) -> np.ndarray:
 
 
 def _periods(before: ContactState, after: ContactState) -> np.ndarray:
-    """Lateral period per axis (inf where the box is not known to be periodic)."""
+    """Period per axis (inf where not periodic) used to unwrap displacements and branches."""
+    for st in (before, after):
+        if st.period is not None:
+            return np.asarray(st.period, float)
     box = before.box if before.box is not None else after.box
     if box is not None:
         return np.diff(np.asarray(box, float), axis=1)[:, 0]
@@ -247,7 +256,7 @@ def detect_yields(before: ContactState, after: ContactState, material: Material,
     if not np.array_equal(before.particle_id, after.particle_id):
         raise DataError("the two rest states hold different particles")
     dx = after.position - before.position
-    finite = np.isfinite(period)
+    finite = np.isfinite(period) & (period > 0)
     dx[:, finite] -= period[finite] * np.rint(dx[:, finite] / period[finite])
 
     # --- equations of the common pair contacts, in the canonical (smaller id first) order
@@ -387,7 +396,11 @@ def binomial_interval(k: np.ndarray, n: np.ndarray, confidence: float = 0.95
 
 @dataclass
 class OmegaY:
-    """Measured yield probability per trap-depth bin (depth in units of <sigma_n>)."""
+    """Measured yield probability per trap-depth bin (depth in units of <sigma_n>).
+
+    ``dsigma`` and ``amplitude`` fit omega_y = A exp(-depth/dsigma) with A <= 1 free;
+    ``dsigma_paper`` fits the paper's form with A = 1.
+    """
 
     edges: np.ndarray
     n: np.ndarray
@@ -397,6 +410,7 @@ class OmegaY:
     dsigma: float
     dsigma_stderr: float
     amplitude: float
+    dsigma_paper: float = float("nan")
 
     @property
     def fraction(self) -> np.ndarray:
@@ -425,7 +439,7 @@ def omega_y(depth: np.ndarray, yielded: np.ndarray, edges: np.ndarray | None = N
     edges
         Depth bin edges; default 12 bins of equal counts.
     """
-    from scipy.optimize import minimize
+    from scipy.optimize import minimize, minimize_scalar
 
     depth = np.asarray(depth, float)
     yielded = np.asarray(yielded, bool)
@@ -445,21 +459,27 @@ def omega_y(depth: np.ndarray, yielded: np.ndarray, edges: np.ndarray | None = N
 
     def nll(par):
         ln_a, ln_ds = par
-        p = np.clip(np.exp(ln_a - depth / np.exp(ln_ds)), 1e-300, 1 - 1e-12)
+        p = np.clip(np.exp(min(ln_a, 0.0) - depth / np.exp(ln_ds)), 1e-300, 1 - 1e-12)
         return -np.sum(np.where(yielded, np.log(p), np.log1p(-p)))
 
     ds, ds_err, amp = float("nan"), float("nan"), float("nan")
+    ds1 = float("nan")
     if yielded.any() and (~yielded).any():
+        # A <= 1 (a probability); ln dsigma is kept within e^{+-LN_DS_BOUND} of <sigma_n>, far
+        # beyond any resolvable value, so a tap that yields everything gives a finite bound
         best = None
         for start in (-3.0, -1.0, 1.0):
-            r = minimize(nll, x0=[np.log(max(yielded.mean(), 1e-6)), start], method="Nelder-Mead",
-                         options={"xatol": 1e-8, "fatol": 1e-10, "maxiter": 4000})
+            r = minimize(nll, x0=[np.log(max(yielded.mean(), 1e-6)), start], method="L-BFGS-B",
+                         bounds=[(-50.0, 0.0), (-LN_DS_BOUND, LN_DS_BOUND)])
             if best is None or r.fun < best.fun:
                 best = r
         ln_a, ln_ds = best.x
         amp, ds = float(np.exp(ln_a)), float(np.exp(ln_ds))
         ds_err = _stderr_ln_ds(nll, best.x) * ds
-    return OmegaY(edges, n, k, lo, hi, ds, ds_err, amp)
+        r1 = minimize_scalar(lambda x: nll((0.0, x)), bounds=(-LN_DS_BOUND, LN_DS_BOUND),
+                             method="bounded")
+        ds1 = float(np.exp(r1.x))
+    return OmegaY(edges, n, k, lo, hi, ds, ds_err, amp, ds1)
 
 
 def _stderr_ln_ds(nll, x) -> float:
