@@ -35,6 +35,10 @@ def register(subparsers) -> None:
                    help="keywords of the compute that wrote the files, comma separated, in any "
                         "order (LIGGGHTS writes them in its own fixed order); must include "
                         "force_normal, history and delta")
+    p.add_argument("--history-size", type=int, default=3,
+                   help="values per contact of the history keyword: 3 for tangential history; "
+                        "more with rolling friction or cohesion models; 0 infers it from the "
+                        "column count (which then checks nothing else)")
     p.add_argument("--kind", choices=("pair", "wall"), default="pair",
                    help="pair/gran/local or wall/gran/local dump")
     p.add_argument("--friction", type=float, required=True,
@@ -64,6 +68,8 @@ def _check(args) -> None:
         raise InputError("--youngs-modulus", args.youngs_modulus, "> 0 Pa")
     if not -1.0 < args.poisson < 0.5:
         raise InputError("--poisson", args.poisson, "-1 < nu < 0.5")
+    if args.history_size < 0:
+        raise InputError("--history-size", args.history_size, ">= 0 (0 infers it)")
     if args.n_particles is not None and args.n_particles < 1:
         raise InputError("--n-particles", args.n_particles, ">= 1")
     if args.coulomb_tolerance is not None and not 0 < args.coulomb_tolerance < 1:
@@ -82,14 +88,15 @@ def _check(args) -> None:
 
 
 def summarise(path: str, keywords, kind: str, material, radius_of=None, particle_ids=None,
-              n_particles: int | None = None, tolerance: float | None = None):
+              n_particles: int | None = None, tolerance: float | None = None,
+              history_size: int | None = 3):
     """Yield one summary dict per snapshot of a pair or wall dump."""
     import numpy as np
     from taplab.analysis import contacts as C
     from taplab.analysis.dumps import iter_local
 
     tol = C.COULOMB_TOLERANCE if tolerance is None else tolerance
-    for snap in iter_local(path, keywords, kind):
+    for snap in iter_local(path, keywords, kind, history_size):
         cols = snap.columns
         if kind == "pair":
             forces = C.contact_forces(material, pairs=cols, radius_of=radius_of, box=snap.box)
@@ -129,7 +136,8 @@ def run(args) -> int:
     rows = []
     for path in args.files:
         for row in summarise(path, args.keywords, args.kind, material, radius_of, particle_ids,
-                             args.n_particles, args.coulomb_tolerance):
+                             args.n_particles, args.coulomb_tolerance,
+                             args.history_size or None):
             if args.json:
                 rows.append(row)
             else:

@@ -318,7 +318,7 @@ def _header_names(text: str, item: str) -> list[str]:
 
 
 def iter_local(path: str | os.PathLike[str], keywords: Iterable[str] = PAIR_KEYWORDS,
-               kind: str = "pair", history_size: int | None = None) -> Iterator[Snapshot]:
+               kind: str = "pair", history_size: int | None = 3) -> Iterator[Snapshot]:
     """Yield the snapshots of a ``dump local`` of a pair/gran/local or wall/gran/local compute.
 
     Parameters
@@ -331,7 +331,9 @@ def iter_local(path: str | os.PathLike[str], keywords: Iterable[str] = PAIR_KEYW
     kind
         ``"pair"`` (pair/gran/local) or ``"wall"`` (wall/gran/local).
     history_size
-        Width of ``history``; inferred from the column count when ``None``.
+        Width of ``history``: 3 for ``tangential history`` (taplab's model); models with
+        rolling friction or cohesion keep more. ``None`` infers it from the column count,
+        which then checks nothing else.
 
     Yields
     ------
@@ -462,9 +464,9 @@ def _custom_columns(block: np.ndarray, names: list[str]) -> dict[str, np.ndarray
 
 
 def read_local(path: str | os.PathLike[str], keywords: Iterable[str] = PAIR_KEYWORDS,
-               kind: str = "pair", index: int = -1) -> Snapshot:
+               kind: str = "pair", index: int = -1, history_size: int | None = 3) -> Snapshot:
     """Return one snapshot of a local dump (the last by default), streaming through the rest."""
-    return _pick(iter_local(path, keywords, kind), path, index)
+    return _pick(iter_local(path, keywords, kind, history_size), path, index)
 
 
 def read_custom(path: str | os.PathLike[str], index: int = -1) -> Snapshot:
