@@ -84,18 +84,33 @@ def _box_from(attrs) -> NDArray | None:
     return None
 
 
-def _period_from_params(params: dict) -> float | None:
-    """Find a lateral box length in the run parameters (keys tried in order)."""
+def _find(params: dict, key: str):
+    """First value stored under ``key`` anywhere in nested run parameters."""
     stack = [params]
     while stack:
         d = stack.pop()
         if not isinstance(d, dict):
             continue
-        for key in ("period_x", "box_x", "width_x", "lx"):
-            if key in d and isinstance(d[key], (int, float)) and d[key] > 0:
-                return float(d[key])
+        if key in d:
+            return d[key]
         stack.extend(v for v in d.values() if isinstance(v, dict))
     return None
+
+
+def lateral_geometry(params: dict) -> tuple[float | None, bool | None]:
+    """``(period_x, periodic_y)`` from the run parameters, ``None`` where not recorded.
+
+    The scene records its window (``cell.window_x_m``) and which walls exist
+    (``cell.walls``): a lateral direction without walls is periodic.
+    """
+    walls = _find(params, "walls")
+    lx = _find(params, "window_x_m")
+    px = None
+    if isinstance(lx, (int, float)) and lx > 0:
+        if walls is None or not any(str(w).startswith("x") for w in walls):
+            px = float(lx)
+    py = None if walls is None else not any(str(w).startswith("y") for w in walls)
+    return px, py
 
 
 def read_states(path: str | Path) -> tuple[list[RestState], dict[str, NDArray], dict]:
@@ -151,6 +166,37 @@ def read_states(path: str | Path) -> tuple[list[RestState], dict[str, NDArray], 
     return states, taps, params
 
 
+def _probing_stage(states: Sequence[RestState], taps: dict[str, NDArray]) -> str:
+    """The stage of gentle taps: the weakest amplitude among stages with kept states.
+
+    A protocol may end with a reset (strong taps) after the probing stage, so "the last
+    stage" is not it. Ties go to the stage with more kept states; without amplitudes in the
+    tap table, the stage with the most kept states.
+    """
+    if "stage" in taps and "index" in taps and len(taps["stage"]):
+        idx = np.asarray(taps["index"], dtype=np.int64)
+        names = np.asarray(taps["stage"]).astype(str)
+        stage_of = dict(zip(idx.tolist(), names.tolist(), strict=True))
+        kept: dict[str, int] = {}
+        for s in states:
+            name = stage_of.get(s.tap)
+            if name is not None:
+                kept[name] = kept.get(name, 0) + 1
+        if kept:
+            amp = {}
+            if "amplitude_m" in taps:
+                a = np.asarray(taps["amplitude_m"], dtype=float)
+                for name in kept:
+                    vals = a[names == name]
+                    vals = vals[np.isfinite(vals)]
+                    amp[name] = float(vals.min()) if vals.size else np.inf
+            return min(kept, key=lambda n: (amp.get(n, 0.0), -kept[n]))
+    counts: dict[str, int] = {}
+    for s in states:
+        counts[s.stage] = counts.get(s.stage, 0) + 1
+    return max(counts, key=lambda n: counts[n])
+
+
 def waiting_times(states: Sequence[RestState], taps: dict[str, NDArray], stage: str | None
                   ) -> tuple[str, list[tuple[int, RestState]]]:
     """Pick the probing stage and give each of its rest states its ``t_w``.
@@ -168,12 +214,7 @@ def waiting_times(states: Sequence[RestState], taps: dict[str, NDArray], stage: 
     if not states:
         raise InputError("run.states", 0, f">= {MIN_STATES} kept rest states")
     if stage is None:
-        if "stage" in taps and "index" in taps and len(taps["stage"]):
-            last = states[-1].tap
-            at = np.nonzero(np.asarray(taps["index"]) == last)[0]
-            stage = str(taps["stage"][at[0]]) if at.size else states[-1].stage
-        else:
-            stage = states[-1].stage
+        stage = _probing_stage(states, taps)
     if "stage" in taps and "index" in taps and len(taps["index"]):
         idx = np.asarray(taps["index"], dtype=np.int64)
         in_stage = np.sort(idx[np.asarray(taps["stage"]) == stage])
@@ -285,7 +326,7 @@ def correlations(pairs: Sequence[tuple[int, RestState]], optics: dws.Optics,
 def analyse(path: str | Path, optics: dws.Optics | None = None,
             probe: dws.ProbeVolume | None = None, stage: str | None = None,
             period_x: float | None = None, method: str = dws.GAUSSIAN,
-            periodic_y: bool = False) -> AgingResult:
+            periodic_y: bool | None = None) -> AgingResult:
     """Synthetic MSDWS of a run: ``g(t_w, t)``, ``tau(t_w)``, ``alpha`` and ``beta``.
 
     Parameters
@@ -301,7 +342,8 @@ def analyse(path: str | Path, optics: dws.Optics | None = None,
     method
         ``"gaussian"`` or ``"sinc"``, see :func:`taplab.analysis.dws.decorrelation_variable`.
     periodic_y
-        Whether y is periodic too (a fully periodic window has no side walls).
+        Whether y is periodic too (a fully periodic window has no side walls); default from
+        the run parameters, else walled as in the cell.
 
     Raises
     ------
@@ -320,12 +362,15 @@ def analyse(path: str | Path, optics: dws.Optics | None = None,
             f"more kept states")
     messages = []
     periodic_x = True
+    px_params, py_params = lateral_geometry(params)
+    if periodic_y is None:
+        periodic_y = bool(py_params) if py_params is not None else False
     if period_x is None:
         box = pairs[0][1].box
         if box is not None:
             period_x = float(box[0, 1] - box[0, 0])
         else:
-            period_x = _period_from_params(params)
+            period_x = px_params
         if period_x is None:
             periodic_x = False
             messages.append("no lateral box length found: x treated as walled (no unwrapping)")

@@ -46,8 +46,9 @@ def register(subparsers) -> None:
                    help="distance kept from non-periodic side walls [bead diameters]")
     p.add_argument("--period-x", type=float, default=None,
                    help="lateral box length along x [m] (default: read from run.h5)")
-    p.add_argument("--periodic-y", action="store_true",
-                   help="treat y as periodic too (no side-wall margin in y)")
+    p.add_argument("--periodic-y", action="store_true", default=None,
+                   help="treat y as periodic too (no side-wall margin in y); default from "
+                        "the walls recorded in the run parameters")
     p.add_argument("--method", choices=("gaussian", "sinc"), default="gaussian",
                    help="displacements to X: k0^2 <dr^2> (gaussian) or the per-particle "
                         "isotropic phase factor (sinc, robust to a few large movers)")
@@ -115,6 +116,7 @@ def main(args: argparse.Namespace) -> int:
     trap: dict = {}
     scores = []
     exp_fit = None
+    force_models = None
     if contacts is not None:
         for key, fn in (
             ("paper_fit", lambda: model_compare.fit_paper_model(
@@ -149,6 +151,16 @@ def main(args: argparse.Namespace) -> int:
             trap["dsigma_over_sigma0_ci95"] = trap["paper_fit"]["dsigma_over_sigma0_ci95"]
             trap["first_tap"] = model_compare.first_tap_check(contacts,
                                                               trap["dsigma_over_sigma0"])
+            if contacts.force_counts is not None:
+                try:
+                    fd = model_compare.force_distributions(
+                        contacts, trap["dsigma_over_sigma0"], clock=args.clock)
+                except (InputError, ConfigError) as exc:
+                    fd = {"available": False, "message": str(exc)}
+                trap["force_distributions"] = fd
+                if "t_w" in fd:
+                    force_models = {int(t): d for t, d in zip(fd["t_w"], fd["density"],
+                                                              strict=True)}
     else:
         trap["available"] = False
     trap.setdefault("dsigma_over_sigma0", None)
@@ -175,7 +187,8 @@ def main(args: argparse.Namespace) -> int:
         if contacts is not None:
             figures.append(fit_figures.model_comparison(
                 contacts, scores,
-                lay.figures / "fit_trap_model.png", exp_fit=exp_fit))
+                lay.figures / "fit_trap_model.png", exp_fit=exp_fit,
+                force_models=force_models))
     comp.pop("_results", None)
     out["figures"] = [str(p.relative_to(lay.root)) for p in figures]
     store.write_json_atomic(lay.root / "fit.json", out)

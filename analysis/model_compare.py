@@ -592,3 +592,50 @@ def contacts_from_run(h5, taps: dict, stage: str) -> tuple[DEMContacts | None, l
         msgs.append(f"contact statistics unusable: {exc}")
         c = DEMContacts(tw=tw[ok], F=F[ok], n_contacts=n[ok], sigma0=sigma0, mu=mu)
     return c, msgs
+
+
+def force_distributions(c: DEMContacts, x: float, clock: str = TAPS) -> dict:
+    """The paper model's normal-force density at the DEM's ``t_w``, on the DEM's bins.
+
+    Forces are in units of ``sigma0`` on both sides (the model's ``P_rej`` has mean normal
+    force ``sigma0``). Each DEM histogram is scored by the Pearson chi-square of its counts
+    against the model's bin masses (density at bin centres times width, 6-point Gauss per bin)
+    and by the shift of the mean normal force, the aging signature of Fig. 4 (weak contacts
+    depleted, the distribution moves right).
+
+    Returns
+    -------
+    dict
+        ``{"t_w": [...], "density": [[...]], "chi2": [...], "dof": [...],
+        "mean_model": [...], "mean_dem": [...]}``, densities in 1/sigma0.
+    """
+    if c.force_counts is None or c.force_edges is None or c.force_tw is None:
+        raise InputError("contacts.force_counts", None, "normal-force histograms per t_w")
+    tm = _trap_module()
+    e = np.asarray(c.force_edges, float) / c.sigma0
+    xg, wg = np.polynomial.legendre.leggauss(6)
+    pts = (0.5 * (e[1:] + e[:-1])[:, None] + 0.5 * np.diff(e)[:, None] * xg[None, :])
+    wts = 0.5 * np.diff(e)[:, None] * wg[None, :]
+    tws = np.asarray(c.force_tw, float)
+    order = np.argsort(tws)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", tm.AccuracyWarning)
+        sol = tm.TrapModel(x, 1.0, 1.0).solve(_solver_times(tws[order], clock), clock=clock)
+        out: dict = {"t_w": [], "density": [], "chi2": [], "dof": [], "mean_model": [],
+                     "mean_dem": []}
+        ctr = 0.5 * (e[1:] + e[:-1])
+        for i in order:
+            t = float(_solver_times(np.array([tws[i]]), clock)[0])
+            dens = sol.normal_distribution(pts.ravel(), t).reshape(pts.shape)
+            mass = np.sum(dens * wts, axis=1)
+            cnt = np.asarray(c.force_counts[i], float)
+            n = cnt.sum()
+            expct = n * mass / max(mass.sum(), 1e-300)
+            m = expct > 5  # Pearson's rule of thumb for the chi-square approximation
+            out["t_w"].append(float(tws[i]))
+            out["density"].append((mass / np.diff(e)).tolist())
+            out["chi2"].append(float(np.sum((cnt[m] - expct[m]) ** 2 / expct[m])))
+            out["dof"].append(int(m.sum()) - 1)
+            out["mean_model"].append(float(np.sum(ctr * mass) / max(mass.sum(), 1e-300)))
+            out["mean_dem"].append(float(np.sum(ctr * cnt) / max(n, 1)))
+    return out

@@ -176,3 +176,27 @@ def test_cli_fit_too_few_states_exits_2(tmp_path, capsys):
     assert main(["fit", str(run)]) == 2
     err = capsys.readouterr().err
     assert f">= {aging.MIN_STATES}" in err and "kept_rest_states" in err
+
+
+@pytest.mark.liggghts
+def test_real_tiny_run_gentle_taps(tiny_run, capsys):
+    """The shipped tiny protocol through LIGGGHTS: probe, unwrapping and the CLI's refusal."""
+    from taplab.workflow.cli import main
+
+    states, taps, params = aging.read_states(tiny_run / "run.h5")
+    stage, pairs = aging.waiting_times(states, taps, None)
+    # The weakest-amplitude stage is the probing one, even though a reset stage follows it.
+    assert stage == "gentle" and pairs[0][0] == 0
+    period, periodic_y = aging.lateral_geometry(params)
+    assert period == pytest.approx(5 * 45e-6) and periodic_y is False
+    rows = aging.correlations(pairs, dws.Optics(), dws.ProbeVolume(), period)
+    assert np.all((rows["g"] >= 0) & (rows["g"] <= 1))
+    # Gentle taps must not rearrange the pack: one bead changing neighbours moves ~1 d, which
+    # over the ~30 probe beads alone gives an rms of >= d/sqrt(30) ~ 0.18 d; a wrap missed by
+    # the minimum image would give ~5 d / sqrt(30). 0.05 d lies well below both and above the
+    # ~0.01 d seen on this run.
+    assert np.all(np.sqrt(rows["msd"]) < 0.05 * 45e-6)
+    assert np.all(rows["msd"] > 0)
+    # 4 kept states in the probing stage: the fit refuses with the count it needs.
+    assert main(["fit", str(tiny_run), "--no-figures"]) == 2
+    assert f">= {aging.MIN_STATES}" in capsys.readouterr().err
