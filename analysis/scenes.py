@@ -356,8 +356,10 @@ def _add_beads(plotter: Any, position: np.ndarray, radius: np.ndarray,
         plotter.add_mesh(mesh, **kw)
     elif style == "imposter":
         kw.pop("smooth_shading")
-        actor = plotter.add_mesh(cloud, style="points_gaussian", render_points_as_spheres=True,
-                                 emissive=False, **kw)
+        # Shaded sphere imposters come out black when translucent (VTK 9.7, Mesa); a
+        # translucent context layer is drawn as soft Gaussian splats of the same size instead.
+        actor = plotter.add_mesh(cloud, style="points_gaussian",
+                                 render_points_as_spheres=opacity >= 1.0, emissive=False, **kw)
         actor.mapper.scale_array = "radius"
         actor.mapper.scale_factor = 1.0
     else:
@@ -365,13 +367,35 @@ def _add_beads(plotter: Any, position: np.ndarray, radius: np.ndarray,
 
 
 def _bar_args(title: str, width_px: int = 800) -> dict[str, Any]:
-    # Horizontal along the bottom: a long title with its unit stays readable there. Small
-    # frames get fewer labels so that the numbers do not run into each other.
+    # Horizontal along the bottom, so that a long title with its unit fits. Small frames get
+    # fewer labels so that the numbers do not run into each other.
     small = width_px < 400
     return {"title": title, "vertical": False, "fmt": "%.2g" if small else "%.3g",
-            "color": "black", "position_x": 0.15, "position_y": 0.03, "width": 0.7,
-            "height": 0.07, "title_font_size": 14, "label_font_size": 12,
+            "color": "black", "position_x": 0.15, "position_y": 0.015, "width": 0.7,
+            "height": 0.075, "title_font_size": 14, "label_font_size": 12,
             "n_labels": 3 if small else 5}
+
+
+def _add_key(plotter: Any, entries: list[tuple[str, str]]) -> None:
+    """A legend of coloured words at the bottom right (pyvista's legend clips its text)."""
+    w, h = plotter.window_size
+    size = 10 if w >= 400 else 6
+    for k, (label, colour) in enumerate(reversed(entries)):
+        plotter.add_text(label, position=(0.62 * w, 0.02 * h + k * 2.4 * size * h / 600),
+                         font_size=size, color=colour)
+
+
+def _lift_bar_titles(plotter: Any) -> None:
+    """Move each colour bar's title above its labels (VTK draws them on top of each other)."""
+    w, h = plotter.window_size
+    for bar in plotter.scalar_bars.values():
+        title = bar.GetTitle()
+        if not title:
+            continue
+        bar.SetTitle("")
+        text = plotter.add_text(title, position=(0.5 * w, 0.1 * h),
+                                font_size=9 if w >= 400 else 6, color="black")
+        text.GetTextProperty().SetJustificationToCentered()
 
 
 def _add_tubes(plotter: Any, p0: np.ndarray, p1: np.ndarray, radius: np.ndarray,
@@ -445,7 +469,9 @@ def _place_camera(plotter: Any, box: Box, azimuth: float = 25.0, elevation: floa
     plotter.camera.azimuth = azimuth
     plotter.camera.elevation = elevation
     plotter.renderer.ResetCamera(*box.bounds)
-    plotter.camera.zoom(1.05)
+    plotter.camera.zoom(0.95)
+    # Lift the cell off the colour bar at the bottom of the frame.
+    plotter.camera.SetWindowCenter(0.0, -0.12)
 
 
 @dataclass
@@ -523,14 +549,21 @@ def draw(plotter: Any, frame: Frame, spec: SceneSpec) -> dict[str, float]:
             if frame.slid is None:
                 raise ValueError("the sliding scene needs the slid mask of the tap")
             slid = seg & frame.slid
-            rest = seg & ~frame.slid
+            new = seg & frame.created & ~frame.slid if frame.created is not None \
+                else np.zeros_like(slid)
+            rest = seg & ~slid & ~new
             stats["drawn"] = float(slid.sum())
             _add_lines(plotter, frame.seg_i[rest], frame.seg_j[rest])
             _add_tubes(plotter, frame.seg_i[slid], frame.seg_j[slid],
                        np.full(int(slid.sum()), 0.6 * r_max), None, None, flat_colour="red")
-            plotter.add_legend([["slid", "red"], ["held", "grey"]],
-                               bcolor="white", face="rectangle", size=(0.3, 0.1),
-                               loc="lower right")
+            legend = [("slid in this tap", "red"), ("held", "dimgrey")]
+            if new.any():
+                stats["new"] = float(new.sum())
+                _add_tubes(plotter, frame.seg_i[new], frame.seg_j[new],
+                           np.full(int(new.sum()), 0.4 * r_max), None, None,
+                           flat_colour="orange")
+                legend.insert(1, ("new in this tap", "darkorange"))
+            _add_key(plotter, legend)
     else:  # displacement
         if frame.displacement is None or spec.colour is None:
             raise ValueError("the displacement scene needs displacements and a colour range")
@@ -554,6 +587,7 @@ def draw(plotter: Any, frame: Frame, spec: SceneSpec) -> dict[str, float]:
     text = "\n".join(t for t in [frame.title, *frame.notes] if t)
     if text:
         plotter.add_text(text, position="upper_left", font_size=9, color="black")
+    _lift_bar_titles(plotter)
     _place_camera(plotter, spec.box)
     return stats
 
