@@ -152,19 +152,26 @@ def point_measures(omega: np.ndarray, p: np.ndarray, m0: np.ndarray | None, hori
     return Measures(om_p, mp, fp, om_0, mm, f0, horizon)
 
 
-def cone_points(dsigma: float, sigma0: float, mu: float, nodes: int, panel: float
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def cone_points(dsigma: float, sigma0: float, mu: float, nodes: int, panel: float,
+                horizon: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Quadrature nodes ``(sigma_n, sigma_t, weight)`` of the cone ``0 <= sigma_t <= mu sigma_n``.
 
     Normal forces up to ``40 sigma0`` on graded panels; for each, depths ``u = mu sigma_n -
-    sigma_t`` on the graded depth panels, so that the yield factor is resolved near the
-    Coulomb limit whatever ``sigma_n``.
+    sigma_t`` on panels of the yield scale down to the freezing depth (so that the yield
+    factor is resolved near the Coulomb limit whatever ``sigma_n``), and on panels of the
+    force scale below it, where only the mass matters.
     """
     sn_edges = trap_spectral.depth_edges(dsigma, sigma0, 40.0 * sigma0, panel)
     sn, wn = trap_spectral.gauss_panels(sn_edges, nodes)
+    u_fine = dsigma * np.log(horizon / EPS_FREEZE)
     sns, sts, ws = [], [], []
     for s, w in zip(sn, wn, strict=True):
-        u_edges = trap_spectral.depth_edges(dsigma, mu * s, mu * s, panel, graded=False)
+        top = mu * s
+        u_edges = trap_spectral.depth_edges(dsigma, top, min(top, u_fine), panel, graded=False)
+        if top > u_fine:
+            # only the mass matters below the freezing depth: panels of the force scale
+            deep = np.linspace(u_fine, top, int(np.ceil((top - u_fine) / (2.0 * sigma0))) + 1)
+            u_edges = np.concatenate([u_edges, deep[1:]])
         u, wu = trap_spectral.gauss_panels(u_edges, nodes)
         sns.append(np.full(u.size, s))
         sts.append(mu * s - u)

@@ -319,7 +319,8 @@ class TrapModel:
         if self.is_paper:
             return trap_inputs.paper_measures(self.dsigma, self.sigma0, self.mu, horizon, n,
                                               panel)
-        sn, st, w = trap_inputs.cone_points(self.dsigma, self.sigma0, self.mu, n, panel)
+        sn, st, w = trap_inputs.cone_points(self.dsigma, self.sigma0, self.mu, n, panel,
+                                            horizon)
         om = self.omega_at(sn, st)
         m0 = None if self._p0_fn is None else w * self.p0_at(sn, st)
         return trap_inputs.point_measures(om, w * self.p_rej_at(sn, st), m0, horizon, n,
@@ -466,18 +467,28 @@ class TrapSolution:
         dt = check_times(t, "continuous", "t")
         return self._not_yielded(self._st(t_w + float(dt[-1])), t_w, dt)
 
-    def _not_yielded(self, st: _State, t_w: float, dt: np.ndarray) -> np.ndarray:
+    def _population(self, st: _State, t_w: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """Yield probabilities, masses and frozen mass of all contacts at ``t_w``."""
         meas, clock = st.meas, self.clock
         tw = np.array([t_w])
         g = _renewed(st, meas.omega_p, tw, clock)[0]
         g_frozen = _renewed(st, np.zeros(1), tw, clock)[0, 0]
-        renewed = trap_spectral.evolve(-meas.omega_p[None, :], dt[:, None], clock) @ (
-            meas.p * g) + meas.p_frozen * g_frozen
         om0 = meas.omega_p if meas.starts_rejuvenated else meas.omega_0
         m0 = meas.p if meas.starts_rejuvenated else meas.m0
         f0 = meas.p_frozen if meas.starts_rejuvenated else meas.m0_frozen
-        virgin = trap_spectral.evolve(-om0[None, :], (t_w + dt)[:, None], clock) @ m0 + f0
-        return np.clip(virgin + renewed, 0.0, 1.0)
+        virgin = m0 * trap_spectral.evolve(-om0, t_w, clock)
+        return (np.concatenate([meas.omega_p, om0]), np.concatenate([meas.p * g, virgin]),
+                f0 + meas.p_frozen * g_frozen)
+
+    @staticmethod
+    def _surviving(pop: tuple[np.ndarray, np.ndarray, float], dt: np.ndarray, clock: str
+                   ) -> np.ndarray:
+        om, m, frozen = pop
+        c = trap_spectral.evolve(-om[None, :], dt[:, None], clock) @ m + frozen
+        return np.clip(c, 0.0, 1.0)
+
+    def _not_yielded(self, st: _State, t_w: float, dt: np.ndarray) -> np.ndarray:
+        return self._surviving(self._population(st, t_w), dt, self.clock)
 
     def mass(self, times: ArrayLike) -> np.ndarray:
         """Total probability at ``times`` (one, up to round-off)."""
@@ -504,9 +515,9 @@ class TrapSolution:
         for k, tw in enumerate(tws):
             horizon = 10.0 ** math.ceil(math.log10(100.0 * max(tw, 1.0)))
             while True:
-                st = self._st(horizon)
+                pop = self._population(self._st(horizon), tw)
                 grid = np.logspace(-3, math.log10(horizon), 8 * (3 + int(math.log10(horizon))))
-                c = self._not_yielded(st, tw, grid)
+                c = self._surviving(pop, grid, self.clock)
                 below = np.nonzero(c <= level)[0]
                 if below.size or horizon >= 1e15:
                     break
@@ -521,8 +532,9 @@ class TrapSolution:
                 out[k] = grid[0]
                 continue
 
-            def gap(logt: float, st=st, tw=tw) -> float:
-                return float(self._not_yielded(st, tw, np.array([math.exp(logt)]))[0]) - level
+            def gap(logt: float, pop=pop) -> float:
+                return float(self._surviving(pop, np.array([math.exp(logt)]), self.clock)[0]
+                             ) - level
 
             out[k] = math.exp(brentq(gap, math.log(grid[j - 1]), math.log(grid[j]),
                                      xtol=1e-13, rtol=1e-13))

@@ -15,6 +15,8 @@ as :math:`(1+\\lambda)^n`; a contact of yield probability :math:`\\omega` surviv
 
 from __future__ import annotations
 
+import functools
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,9 +128,15 @@ def renewal_integral(spec: Spectrum, omega: np.ndarray, t: np.ndarray, clock: st
     return out
 
 
+@functools.lru_cache(maxsize=64)
+def _legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+    return np.polynomial.legendre.leggauss(n)
+
+
 def gauss_panels(edges: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Gauss-Legendre nodes and weights, ``n`` per panel between consecutive ``edges``."""
-    x, wx = np.polynomial.legendre.leggauss(n)
+    edges = np.asarray(edges, float)
+    x, wx = _legendre(n)
     a = edges[:-1, None]
     h = np.diff(edges)[:, None]
     nodes = a + 0.5 * h * (x[None, :] + 1.0)
@@ -176,10 +184,13 @@ def lanczos_reduce(z: np.ndarray, mass: np.ndarray, edges: np.ndarray, n: int
     """
     out_z: list[np.ndarray] = []
     out_m: list[np.ndarray] = []
-    which = np.searchsorted(edges, z, side="right") - 1
-    for k in np.unique(which):
-        sel = which == k
-        zk, mk = z[sel], mass[sel]
+    order = np.argsort(z, kind="stable")
+    z, mass = z[order], mass[order]
+    bounds = np.searchsorted(z, edges, side="left")
+    for lo, hi in itertools.pairwise(bounds):
+        if hi <= lo:
+            continue
+        zk, mk = z[lo:hi], mass[lo:hi]
         total = mk.sum()
         if zk.size <= n or total <= 0:
             out_z.append(zk)
