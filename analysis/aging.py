@@ -270,6 +270,7 @@ class AgingResult:
     n_particles: NDArray[np.int64]
     period_x: float | None
     n_states: int = 0
+    displacement_scale: float = 1.0
     per_tw: dict[int, fits.FitResult] = field(default_factory=dict)
     power_law: fits.FitResult | None = None
     alpha: dict | None = None
@@ -298,7 +299,8 @@ class AgingResult:
 
 def correlations(pairs: Sequence[tuple[int, RestState]], optics: dws.Optics,
                  probe: dws.ProbeVolume, period_x: float | None, method: str = dws.GAUSSIAN,
-                 periodic: tuple[bool, bool] = (True, False)) -> dict[str, NDArray]:
+                 periodic: tuple[bool, bool] = (True, False),
+                 displacement_scale: float = 1.0) -> dict[str, NDArray]:
     """``g`` for every pair of states ``(t_w, t_w + t)`` of the probing stage."""
     rows: dict[str, list] = {k: [] for k in ("tw", "lag", "g", "g_err", "X", "msd", "n")}
     for i, (tw0, s0) in enumerate(pairs):
@@ -316,7 +318,8 @@ def correlations(pairs: Sequence[tuple[int, RestState]], optics: dws.Optics,
             if common.size < 10:
                 raise DataError(f"rest states after taps {s0.tap} and {s1.tap}: only "
                                 f"{common.size} probe particles in common")
-            res = dws.msdws(x0[i0], s1.positions[i1], optics, period=period_x, method=method)
+            res = dws.msdws(x0[i0], s1.positions[i1], optics, period=period_x, method=method,
+                            displacement_scale=displacement_scale)
             for k, v in zip(rows, (tw0, tw1 - tw0, res.g, res.g_err, res.X, res.msd,
                                    common.size), strict=True):
                 rows[k].append(v)
@@ -326,7 +329,8 @@ def correlations(pairs: Sequence[tuple[int, RestState]], optics: dws.Optics,
 def analyse(path: str | Path, optics: dws.Optics | None = None,
             probe: dws.ProbeVolume | None = None, stage: str | None = None,
             period_x: float | None = None, method: str = dws.GAUSSIAN,
-            periodic_y: bool | None = None) -> AgingResult:
+            periodic_y: bool | None = None, displacement_scale: float | str = 1.0
+            ) -> AgingResult:
     """Synthetic MSDWS of a run: ``g(t_w, t)``, ``tau(t_w)``, ``alpha`` and ``beta``.
 
     Parameters
@@ -341,6 +345,10 @@ def analyse(path: str | Path, optics: dws.Optics | None = None,
         Lateral box length [m]; default from the file, else x is taken as non-periodic.
     method
         ``"gaussian"`` or ``"sinc"``, see :func:`taplab.analysis.dws.decorrelation_variable`.
+    displacement_scale
+        Factor on the relative displacements, or ``"hertz"`` for
+        :func:`taplab.analysis.dws.hertz_displacement_scale` of the run's softened and real
+        Young's moduli (``scene.beads.youngs_modulus_pa`` and ``youngs_modulus_real_pa``).
     periodic_y
         Whether y is periodic too (a fully periodic window has no side walls); default from
         the run parameters, else walled as in the cell.
@@ -374,12 +382,20 @@ def analyse(path: str | Path, optics: dws.Optics | None = None,
         if period_x is None:
             periodic_x = False
             messages.append("no lateral box length found: x treated as walled (no unwrapping)")
+    if displacement_scale == "hertz":
+        e, e_real = _find(params, "youngs_modulus_pa"), _find(params, "youngs_modulus_real_pa")
+        if not (isinstance(e, (int, float)) and isinstance(e_real, (int, float))):
+            raise InputError("fit.displacement_scale", "hertz", "a run whose parameters record "
+                             "youngs_modulus_pa and youngs_modulus_real_pa, or a number")
+        displacement_scale = dws.hertz_displacement_scale(e, e_real)
+    displacement_scale = float(displacement_scale)
     rows = correlations(pairs, optics, probe, period_x if periodic_x else None, method,
-                        periodic=(periodic_x, periodic_y))
+                        periodic=(periodic_x, periodic_y), displacement_scale=displacement_scale)
     res = AgingResult(stage, optics, probe, method, rows["tw"].astype(np.int64),
                       rows["lag"].astype(np.int64), rows["g"], rows["g_err"], rows["X"],
                       rows["msd"], rows["n"].astype(np.int64), period_x if periodic_x else None,
-                      n_states=len(pairs), messages=messages)
+                      n_states=len(pairs), displacement_scale=displacement_scale,
+                      messages=messages)
     fit_aging(res)
     return res
 

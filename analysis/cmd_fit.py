@@ -52,6 +52,10 @@ def register(subparsers) -> None:
     p.add_argument("--method", choices=("gaussian", "sinc"), default="gaussian",
                    help="displacements to X: k0^2 <dr^2> (gaussian) or the per-particle "
                         "isotropic phase factor (sinc, robust to a few large movers)")
+    p.add_argument("--displacement-scale", default="1",
+                   help="factor on the DEM's relative displacements before DWS, or 'hertz' "
+                        "for (E/E_real)^(2/3) of the run's softened modulus (contact "
+                        "deformation and slip scale as Hertz overlaps)")
     p.add_argument("--clock", choices=("taps", "continuous"), default="taps",
                    help="time of the trap model: discrete taps or the paper's continuous time")
     p.add_argument("--fit-time-scale", action="store_true",
@@ -66,6 +70,7 @@ def register(subparsers) -> None:
 def main(args: argparse.Namespace) -> int:
     """Run the fit stage; returns the exit code."""
     import h5py
+    import numpy as np
     from taplab.analysis import aging, dws, fit_figures, model_compare
     from taplab.workflow import store
     from taplab.workflow.errors import ConfigError, InputError
@@ -80,8 +85,15 @@ def main(args: argparse.Namespace) -> int:
                         L_over_lstar=args.L_over_lstar)
     probe = dws.ProbeVolume(relative_height=args.probe_height, thickness_d=args.probe_thickness,
                             wall_margin_d=args.wall_margin)
+    scale = args.displacement_scale
+    if scale != "hertz":
+        try:
+            scale = float(scale)
+        except ValueError:
+            raise InputError("--displacement-scale", scale, "a number > 0 or 'hertz'") from None
     res = aging.analyse(lay.h5, optics, probe, stage=args.stage, period_x=args.period_x,
-                        method=args.method, periodic_y=args.periodic_y)
+                        method=args.method, periodic_y=args.periodic_y,
+                        displacement_scale=scale)
     messages = list(res.messages)
     with h5py.File(lay.h5, "r") as h5:
         taps = aging.read_taps(h5)
@@ -95,6 +107,10 @@ def main(args: argparse.Namespace) -> int:
                   "n_particles_min": int(res.n_particles.min()),
                   "n_particles_max": int(res.n_particles.max())},
         "period_x_m": res.period_x,
+        "displacement_scale": res.displacement_scale,
+        "rms_relative_displacement_m": {
+            "min": float(np.sqrt(res.msd.min())), "median": float(np.sqrt(np.median(res.msd))),
+            "max": float(np.sqrt(res.msd.max()))},
         "decorrelation_rms_m": dws.decorrelation_rms(optics=optics),
         "n_rest_states": res.n_states,
         "phi_s": _phi_s(taps, res.stage),
