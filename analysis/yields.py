@@ -14,8 +14,9 @@ two rest states equals the relative tangential displacement of the contact point
 ``P_t (dx_i - dx_j) + (r_i dtheta_i + r_j dtheta_j) x n`` (n from i to j, P_t the projector
 on the tangent plane); a slide removes the excess. Translations dx come from the particle
 positions. Rotations dtheta are not in a dump, so they are fitted: 3 unknowns per particle
-against 2 equations per contact (about 6 contacts per particle), by sparse least squares on
-the contacts that have not slid, repeated after dropping those that have. The *slip* of a
+against 2 equations per contact (about 6 contacts per particle), by sparse least squares,
+repeated with the contacts that slid down-weighted until the set of slid contacts stops
+changing. The *slip* of a
 contact is the part of its spring change that the fitted motion does not explain.
 
 A contact slid when its slip exceeds ``tolerance * mu |F_n| / k_t``: the fraction
@@ -224,7 +225,7 @@ def _periods(before: ContactState, after: ContactState) -> np.ndarray:
 
 
 def detect_yields(before: ContactState, after: ContactState, material: Material,
-                  tolerance: float = SLIP_TOLERANCE, iterations: int = 4) -> YieldEvents:
+                  tolerance: float = SLIP_TOLERANCE, iterations: int = 12) -> YieldEvents:
     """Classify the contacts of two rest states into lost, created, slid and kept.
 
     Parameters
@@ -236,7 +237,8 @@ def detect_yields(before: ContactState, after: ContactState, material: Material,
     tolerance
         Slip threshold in units of the spring length at the Coulomb limit.
     iterations
-        Rounds of the rotation fit, each without the contacts found sliding in the previous.
+        Most rounds of the rotation fit; each down-weights the contacts that the previous
+        one found sliding (iteratively reweighted least squares, Cauchy weights).
     """
     if not tolerance > 0:
         raise InputError("tolerance", tolerance, "> 0")
@@ -322,21 +324,26 @@ def detect_yields(before: ContactState, after: ContactState, material: Material,
         a = sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
                                                      np.concatenate(cols))),
                               shape=(3 * m, 3 * n_part))
-        keep = np.ones(m, bool)
-        slip = np.zeros(m)
+        # rows stay in metres: the noise of the kinematics (rounded positions, linearised
+        # rotations) is absolute, and weighting by 1/range would let grazing contacts rule
+        weight = np.ones(m)
+        slid_now = None
         done = 0
         for done in range(1, iterations + 1):  # noqa: B007 - the count is reported
-            w = sparse.diags(np.repeat(keep, 3).astype(float))
+            w = sparse.diags(np.repeat(weight, 3))
             theta = lsqr(w @ a, w @ rhs, atol=1e-12, btol=1e-12, iter_lim=20 * n_part)[0]
             res = (rhs - a @ theta).reshape(m, 3)
             res -= np.sum(res * normals, 1)[:, None] * normals
             with np.errstate(invalid="ignore", divide="ignore"):
                 slip = np.linalg.norm(res, axis=1) / scale
             slip = np.where(np.isfinite(slip), slip, np.inf)
-            new_keep = slip < tolerance
-            if np.array_equal(new_keep, keep):
+            flags = slip >= tolerance
+            if slid_now is not None and np.array_equal(flags, slid_now):
                 break
-            keep = new_keep
+            slid_now = flags
+            # Cauchy weights: a slid contact barely pulls on the rotations of its beads, yet a
+            # bead whose every contact slid keeps a defined rotation (a hard cut would zero it)
+            weight = 1.0 / (1.0 + (slip / tolerance) ** 2)
     else:
         slip = np.zeros(0)
         done = 0
