@@ -25,9 +25,10 @@ SCENE_DIR = "scenes"
 RANGES_FILE = "colour_ranges.json"
 
 #: Contact analysis outputs that mark slid contacts, looked up in this order. Each is a
-#: group per state holding a boolean ``slid`` aligned with ``/states/TTTTTT/pairs``.
-SLID_GROUPS: tuple[str, ...] = ("analysis/slid/{tap:06d}", "analysis/contacts/{tap:06d}",
-                                "analysis/yields/{tap:06d}")
+#: group per state holding a boolean ``slid`` aligned with ``/states/TTTTTT/pairs`` and,
+#: optionally, ``slid_walls`` (the wall contacts) and ``created`` (pairs then walls), as
+#: ``taplab analyze`` writes them under /analysis/yields.
+SLID_GROUPS: tuple[str, ...] = ("analysis/yields/{tap:06d}",)
 
 
 @dataclass
@@ -127,19 +128,38 @@ class RunView:
 
     def slid(self, tap: int, n_pairs: int) -> np.ndarray | None:
         """The ``slid`` mask of the pair contacts of state ``tap`` stored under /analysis."""
+        found = self.stored_events(tap, n_pairs, 0)
+        return None if found is None else found[0][:n_pairs]
+
+    def stored_events(self, tap: int, n_pairs: int, n_walls: int
+                      ) -> tuple[np.ndarray, np.ndarray | None] | None:
+        """Slid and created masks (pairs then walls) of state ``tap`` from /analysis, if any.
+
+        Wall contacts without a stored mask count as not slid; ``created`` is None when the
+        analysis did not store it.
+        """
         for pattern in SLID_GROUPS:
             key = pattern.format(tap=tap)
             grp = self.h5.get(key)
-            if grp is None:
+            if grp is None or not hasattr(grp, "get") or grp.get("slid") is None:
                 continue
-            ds = grp.get("slid") if hasattr(grp, "get") else grp
-            if ds is None:
-                continue
-            mask = np.asarray(ds[()], dtype=bool)
-            if mask.shape[0] < n_pairs:
-                raise DataError(f"{self.layout.h5}: {key}/slid has {mask.shape[0]} rows, state "
+            slid = np.asarray(grp["slid"][()], dtype=bool)
+            if slid.shape != (n_pairs,):
+                raise DataError(f"{self.layout.h5}: {key}/slid has shape {slid.shape}, state "
                                 f"{tap:06d} has {n_pairs} pairs")
-            return mask[:n_pairs]
+            walls = np.zeros(n_walls, bool)
+            if n_walls and grp.get("slid_walls") is not None:
+                sw = np.asarray(grp["slid_walls"][()], dtype=bool)
+                if sw.shape == (n_walls,):
+                    walls = sw
+            created = None
+            if grp.get("created") is not None:
+                cr_ = np.asarray(grp["created"][()], dtype=bool)
+                if cr_.shape == (n_pairs + n_walls,):
+                    created = cr_
+                elif cr_.shape == (n_pairs,):
+                    created = np.concatenate([cr_, np.zeros(n_walls, bool)])
+            return np.concatenate([slid, walls]), created
         return None
 
     def yields(self, tap: int) -> tuple[int, Any]:
@@ -431,9 +451,9 @@ def prepare(run: RunView, tap: int, opts: RenderOptions,
                                f"({spec.min_force:.3g} N)")
         else:
             n_pairs = len(run.read(tap, "pairs", "id_i"))
-            slid = run.slid(tap, n_pairs)
-            if slid is not None:
-                frame.slid = np.concatenate([slid, np.zeros(len(fn) - n_pairs, bool)])
+            stored = run.stored_events(tap, n_pairs, len(fn) - n_pairs)
+            if stored is not None:
+                frame.slid, frame.created = stored
                 source = "contact analysis in run.h5"
             else:
                 since, ev = run.yields(tap)

@@ -25,11 +25,13 @@ REPORT_NAME = "report.html"
 #: Figure groups, in page order: (heading, words looked for in the file's relative path).
 GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("Compaction", ("compaction", "packing", "phi")),
-    ("Force distributions", ("force", "fn_", "ft_", "pdf")),
-    ("Yield fraction", ("yield", "slid", "sliding", "coulomb", "mobil")),
+    ("Force distributions", ("force", "fn_", "ft_", "pdf", "network", "joint")),
+    ("Yield fraction", ("yield", "slid", "sliding", "coulomb", "mobil", "omega", "p_rej")),
     ("Correlations and fits", ("correlation", "corr", "g_tw", "aging", "tau", "dws", "fit")),
     ("Model comparison", ("model", "trap")),
 )
+#: Headings tried first: their words are more specific ("fit_trap_model" is a comparison).
+_PRIORITY = ("Model comparison",)
 SCENES_HEADING = "Rendered scenes"
 OTHER_HEADING = "Other figures"
 
@@ -79,7 +81,8 @@ def classify(rel: Path) -> str:
     if parts and parts[0] == "scenes":
         return SCENES_HEADING
     text = "/".join(parts)
-    for heading, words in GROUPS:
+    ordered = sorted(GROUPS, key=lambda g: g[0] not in _PRIORITY)
+    for heading, words in ordered:
         if any(w in text for w in words):
             return heading
     return OTHER_HEADING

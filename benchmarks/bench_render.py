@@ -70,7 +70,7 @@ def write_synthetic_run(root: Path, n_target: int, seed: int = 1) -> int:
             fn = np.zeros((len(pairs), 3))
             fn[:, 2] = rng.exponential(1e-7, len(pairs))
             store.put(c, "force_normal", fn, "N")
-            a = h5.create_group(f"analysis/slid/{tap:06d}")
+            a = h5.create_group(f"analysis/yields/{tap:06d}")
             store.put(a, "slid", rng.random(len(pairs)) < 0.05, "1")
     return n
 

@@ -30,7 +30,8 @@ def make_synthetic_run(root: Path, shape: tuple[int, int, int] = (6, 4, 8),
     jitter ±0.01 R, so no two overlap (2.1 R - 2 sqrt(3) 0.01 R > 2 x 1.02 R). "Contacts" join
     lattice neighbours; |f_n| is exponential with a mean growing with depth, like a pile under
     gravity. Between kept states each bead moves by an affine part (1e-4 strain) plus ~5 nm of
-    random motion. Ids are stored shuffled, and /analysis/slid marks ~5 % of the contacts
+    random motion. Ids are stored shuffled, and /analysis/yields/TTTTTT marks ~5 % of the
+    pair contacts as slid and ~2 % of all contacts as new, as ``taplab analyze`` lays them out
     (unless ``slid_mask`` is False).
     """
     rng = np.random.default_rng(seed)
@@ -107,8 +108,10 @@ def make_synthetic_run(root: Path, shape: tuple[int, int, int] = (6, 4, 8),
             store.put(w, "force_tangential", np.zeros_like(wf), "N")
             store.put(w, "force", wf, "N")
             if slid_mask:
-                a = h5.create_group(f"analysis/slid/{tap:06d}")
+                a = h5.create_group(f"analysis/yields/{tap:06d}")
                 store.put(a, "slid", rng.random(len(pairs)) < 0.05, "1")
+                store.put(a, "slid_walls", np.zeros(len(bottom), bool), "1")
+                store.put(a, "created", rng.random(len(pairs) + len(bottom)) < 0.02, "1")
     return root
 
 
@@ -283,7 +286,7 @@ def test_vtk_export_round_trips_through_meshio_and_pyvista(run_dir: Path,
         g = h5["states/000005"]
         pos, rad = g["particles/position"][()], g["particles/radius"][()]
         fn = np.linalg.norm(g["pairs/force_normal"][()], axis=1)
-        slid = g.file["analysis/slid/000005/slid"][()]
+        slid = g.file["analysis/yields/000005/slid"][()]
     beads = meshio.read(tmp_path / "beads_000005.vtu")
     # Binary float64 in VTK XML: the values come back bit for bit.
     np.testing.assert_array_equal(beads.points, pos)

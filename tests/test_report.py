@@ -61,6 +61,12 @@ def test_classify_and_caption() -> None:
     assert report.classify(Path("scenes/forces_000010.png")) == report.SCENES_HEADING
     assert report.classify(Path("force_pdf.png")) == "Force distributions"
     assert report.classify(Path("g_tw_t.png")) == "Correlations and fits"
+    # Names the analyses write today.
+    assert report.classify(Path("fit_trap_model.png")) == "Model comparison"
+    assert report.classify(Path("fit_compaction.png")) == "Compaction"
+    assert report.classify(Path("fit_tau_tw.png")) == "Correlations and fits"
+    assert report.classify(Path("contacts_omega_y.png")) == "Yield fraction"
+    assert report.classify(Path("contacts_network.png")) == "Force distributions"
     assert report.caption_of(Path("force_pdf_000010.png")) == "force pdf, state after tap 10"
 
 
