@@ -72,6 +72,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TaplabError as exc:
         print(f"taplab {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except BrokenPipeError:  # output piped into head & co.
+        return 0
     except KeyboardInterrupt:
         print(f"taplab {args.command}: interrupted; finished stages are kept", file=sys.stderr)
         return 130

@@ -21,13 +21,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 def main(args: argparse.Namespace) -> int:
     from taplab.workflow import protocol, render_all, store
 
-    proto = protocol.read(args.protocol)
-    files = render_all.render(proto, np_ranks=args.np)
-    for rel, text in files.items():
-        target = args.out / rel
-        target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_text(text)
-    store.write_json_atomic(args.out / "params.json", proto.as_dict())
-    for rel in files:
-        print(args.out / rel)
+    for label, proto in protocol.read_variants(args.protocol):
+        out = args.out / label if label else args.out
+        files = render_all.render(proto, np_ranks=args.np)
+        for rel, text in files.items():
+            target = out / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_text(text)
+        store.write_json_atomic(out / "params.json", proto.as_dict())
+        for rel in files:
+            print(out / rel)
     return 0

@@ -20,13 +20,15 @@ def main(args: argparse.Namespace) -> int:
     from taplab.workflow import protocol
 
     if args.protocol:
-        print(json.dumps(protocol.read(args.protocol).as_dict(), indent=2))
+        found = protocol.read_variants(args.protocol)
+        docs = {label or "": p.as_dict() for label, p in found}
+        print(json.dumps(docs[""] if list(docs) == [""] else docs, indent=2))
         return 0
     for name, path in sorted(protocol.shipped().items()):
-        proto = protocol.read(str(path))
+        found = protocol.read_variants(str(path))
+        proto = found[0][1]
         stages = ", ".join(f"{s.kind}" + (f"({s.taps})" if hasattr(s, "taps") else "")
                            for s in proto.stages)
-        print(f"{name:18s} {proto.scene.cell.count(proto.scene.beads):6d} beads  {stages}")
-        if proto.description:
-            print(f"{'':18s} {proto.description.splitlines()[0]}")
+        sweep = f"  x{len(found)} variants" if len(found) > 1 else ""
+        print(f"{name:18s} {proto.scene.cell.count(proto.scene.beads):6d} beads  {stages}{sweep}")
     return 0

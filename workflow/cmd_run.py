@@ -26,8 +26,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=main)
 
 
-def default_out(proto) -> Path:
-    return Path("runs") / f"{proto.name}-{proto.run_hash()[:8]}"
+def default_out(name: str, hashes: list[str]) -> Path:
+    from taplab.workflow.protocol import digest
+
+    key = hashes[0] if len(hashes) == 1 else digest(hashes)
+    return Path("runs") / f"{name}-{key[:8]}"
 
 
 def main(args: argparse.Namespace) -> int:
@@ -40,14 +43,17 @@ def main(args: argparse.Namespace) -> int:
 
     if args.np < 1:
         raise InputError("--np", args.np, "an integer >= 1")
-    proto = protocol.read(args.protocol)
-    out = args.out or default_out(proto)
+    found = protocol.read_variants(args.protocol)
+    base_name = found[0][1].name.split("[")[0]
+    out = args.out or default_out(base_name, [p.run_hash() for _, p in found])
     opts = RunOptions(np=args.np, binary=args.liggghts, keep_dumps=args.keep_dumps,
                       progress=not args.quiet)
-    summary = Runner(proto, out, opts).run()
-    last = summary["taps"][-1] if summary["taps"] else {}
-    print(json.dumps({"out": str(out), "status": summary["status"],
-                      "n_particles": summary["n_particles"], "taps": len(summary["taps"]),
-                      "phi_surface_end": last.get("phi_surface"),
-                      "wall_time_s": round(summary["wall_time_s"], 2)}), file=sys.stdout)
+    for label, proto in found:
+        target = out / label if label else out
+        summary = Runner(proto, target, opts).run()
+        last = summary["taps"][-1] if summary["taps"] else {}
+        print(json.dumps({"out": str(target), "status": summary["status"],
+                          "n_particles": summary["n_particles"], "taps": len(summary["taps"]),
+                          "phi_surface_end": last.get("phi_surface"),
+                          "wall_time_s": round(summary["wall_time_s"], 2)}), file=sys.stdout)
     return 0

@@ -135,7 +135,7 @@ def _common(proto: Protocol, stage_index: int, np_ranks: int, contacts: bool) ->
         procs = "1 1 *" if scene.numerics.processors == "auto" else scene.numerics.processors
     prep = proto.stages[0]
     return {
-        "protocol": proto.name, "run_hash": proto.run_hash(), "stage_index": stage_index,
+        "stage_key": proto.stage_hash(stage_index), "stage_index": stage_index,
         "boundary": " ".join(["p" if scene.cell.periodic_x else "f",
                               "p" if scene.cell.periodic_y else "f", "f"]),
         "processors": procs,

@@ -160,10 +160,67 @@ def _load_stage(i: int, data: Any, source: str | None) -> Stage:
                      source)
 
 
-def from_dict(data: Any, source: str | None = None) -> Protocol:
-    """Build and validate a :class:`Protocol` from a parsed TOML document."""
+def _set_path(doc: dict[str, Any], path: str, value: Any, source: str | None) -> None:
+    """Set ``doc[path]`` for a dotted path such as ``stages[1].taps``."""
+    node: Any = doc
+    parts = path.split(".")
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        name, _, idx = part.partition("[")
+        try:
+            if idx:
+                node = node.setdefault(name, []) if name else node
+                k = int(idx.rstrip("]"))
+                if last:
+                    node[k] = value
+                else:
+                    node = node[k]
+            elif last:
+                node[name] = value
+            else:
+                node = node.setdefault(name, {})
+        except (IndexError, ValueError, AttributeError, TypeError):
+            raise InputError(f"sweep.{path}", value, "a path to an existing key, e.g. "
+                             "'stages[1].taps' or 'scene.beads.friction'", source) from None
+
+
+def variants(data: Any, source: str | None = None) -> list[tuple[str, Protocol]]:
+    """The protocols a document describes: one, or one per value of its ``sweep`` table.
+
+    A ``sweep = { "stages[1].taps" = [0, 5, 15] }`` table makes one protocol per value, labelled
+    ``taps=0`` etc.; each is validated and hashed on its own.
+    """
+    import copy
+
     if not isinstance(data, dict):
         raise InputError("<top>", data, "a TOML document", source)
+    sweep = data.get("sweep")
+    if sweep is None:
+        return [("", from_dict(data, source))]
+    if not isinstance(sweep, dict) or len(sweep) != 1:
+        raise InputError("sweep", sweep, "a table with one key (a dotted path) and a list of "
+                         "values", source)
+    (path, values), = sweep.items()
+    if not isinstance(values, list) or not values:
+        raise InputError(f"sweep.{path}", values, "a non-empty list of values", source)
+    base = {k: v for k, v in data.items() if k != "sweep"}
+    out = []
+    for v in values:
+        doc = copy.deepcopy(base)
+        _set_path(doc, path, v, source)
+        label = f"{path.rsplit('.', 1)[-1]}={v}"
+        proto = from_dict(doc, source)
+        out.append((label, dataclasses.replace(proto, name=f"{proto.name}[{label}]")))
+    return out
+
+
+def from_dict(data: Any, source: str | None = None) -> Protocol:
+    """Build and validate a :class:`Protocol` from a parsed TOML document (without sweep)."""
+    if not isinstance(data, dict):
+        raise InputError("<top>", data, "a TOML document", source)
+    if "sweep" in data:
+        raise InputError("sweep", data["sweep"], "no sweep here: this document describes "
+                         "several protocols (use read_variants)", source)
     raw_stages = data.get("stages", [])
     if not isinstance(raw_stages, list):
         raise InputError("stages", raw_stages, "an array of tables ([[stages]])", source)
@@ -204,16 +261,29 @@ def resolve(name_or_path: str) -> Path:
                       f"(shipped: {', '.join(sorted(table))})")
 
 
-def read(name_or_path: str) -> Protocol:
-    """Read and validate a protocol file (or shipped protocol name)."""
+def _load_toml(name_or_path: str) -> tuple[dict[str, Any], str]:
     path = resolve(name_or_path)
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text()), str(path)
     except tomllib.TOMLDecodeError as exc:
         raise InputError("<toml>", str(path), f"valid TOML ({exc})", str(path)) from None
     except UnicodeDecodeError:
         raise InputError("<toml>", str(path), "a UTF-8 text file", str(path)) from None
-    return from_dict(data, str(path))
+
+
+def read_variants(name_or_path: str) -> list[tuple[str, Protocol]]:
+    """Read a protocol file: [(label, protocol)], one entry per sweep value ("" if none)."""
+    data, source = _load_toml(name_or_path)
+    return variants(data, source)
+
+
+def read(name_or_path: str) -> Protocol:
+    """Read and validate a protocol file (or shipped protocol name) without a sweep."""
+    found = read_variants(name_or_path)
+    if len(found) != 1:
+        raise InputError("sweep", [lbl for lbl, _ in found], "a protocol without sweep here; "
+                         "this file describes several runs", found[0][1].name)
+    return found[0][1]
 
 
 def replace_stage(proto: Protocol, index: int, **changes: Any) -> Protocol:

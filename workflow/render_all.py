@@ -24,7 +24,10 @@ def render(proto: Protocol, np_ranks: int = 1) -> dict[str, str]:
             files[name] = deck.render_prepare(proto, np_ranks)
             prev = f"stages/{i:02d}-{st.kind}/seg0000/end.restart"
             continue
-        seg_len = st.check_every if (st.kind == "compact" and st.target_phi) else st.restart_every
+        if st.taps == 0:
+            continue
+        targeted = st.kind == "compact" and st.target_phi is not None
+        seg_len = st.check_every if targeted else st.restart_every
         a, b = taps_done + 1, taps_done + min(st.taps, seg_len)
         kp = [taps_done + t for t in st.kept("particles")] + [b]
         kc = [taps_done + t for t in st.kept("contacts")]

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from taplab.analysis.packing import Window
-from taplab.workflow import deck, ingest, layout, liggghts, store
+from taplab.workflow import deck, ingest, layout, liggghts, stagecache, store
 from taplab.workflow.mesh import write_cell
 from taplab.workflow.protocol import Prepare, Protocol, TapStage
 from taplab.workflow.rundir import RunDir
@@ -40,6 +40,7 @@ class RunOptions:
     keep_dumps: bool = False
     progress: bool = True
     max_segments: int | None = None  # stop after this many new segments (tests, debugging)
+    use_cache: bool = True  # reuse finished stages shared with other runs (stagecache)
 
 
 class _Progress:
@@ -116,50 +117,63 @@ class Runner:
     def _run_stages(self, progress: _Progress) -> bool:
         taps_done = 0
         restart: Path | None = None
+        cache = stagecache.cache_root() if self.options.use_cache else None
         for i, st in enumerate(self.proto.stages):
             sdir = self.layout.stage_dir(i, st.kind)
+            key = self.proto.stage_hash(i)
             progress.stage(f"{i:02d} {st.kind}")
-            if isinstance(st, Prepare):
-                seg = sdir / "seg0000"
-                rec = self._segment(seg, lambda s=seg: deck.render_prepare(
-                    self.proto, self.launcher.np), i, st.kind, None, progress)
-                if rec is None:
-                    return False
-                self.initial = rec["taps"][0] if rec["taps"] else {}
-                restart = seg / "end.restart"
-                continue
-            assert isinstance(st, TapStage) and restart is not None
-            targeted = st.kind == "compact" and st.target_phi is not None
-            seg_len = st.check_every if targeted else st.restart_every
-            kept_p = {taps_done + t for t in st.kept("particles")}
-            kept_c = {taps_done + t for t in st.kept("contacts")}
-            local, j = 0, 0
-            while local < st.taps:
-                a, b = local + 1, min(st.taps, local + seg_len)
-                ga, gb = taps_done + a, taps_done + b
-                seg = sdir / f"seg{j:04d}"
-                # The segment's last state is always kept: it carries phi for the compaction
-                # test and the stage's end state that a '+pairs' schedule of the next stage needs.
-                kp = sorted({t for t in kept_p if ga <= t <= gb} | {gb})
-                kc = sorted({t for t in kept_c if ga <= t <= gb}
-                            | ({gb} if (b == st.taps or targeted) else set()))
-                rel = deck.relpath(restart, seg)
-                rec = self._segment(seg, lambda i=i, ga=ga, gb=gb, rel=rel, kp=kp, kc=kc:
-                                    deck.render_taps(self.proto, i, ga, gb, rel, kp, kc,
-                                                     self.launcher.np),
-                                    i, st.kind, st, progress)
-                if rec is None:
-                    return False
-                restart = seg / "end.restart"
-                local, j = b, j + 1
-                last = rec["taps"][-1]
-                if targeted and (last.get("phi_surface") or 0.0) >= st.target_phi:
-                    progress.note(f"compaction reached phi_surface = {last['phi_surface']:.4f} "
-                                  f">= {st.target_phi} after {local} taps")
-                    progress.tap(st.taps - local)
-                    break
-            taps_done += local
+            if not (sdir / "done").exists() and stagecache.fetch(cache, key, sdir):
+                progress.note(f"stage {i} ({st.kind}) reused from the stage cache ({key})")
+            done = self._run_stage(i, st, sdir, taps_done, restart, progress)
+            if done is None:
+                return False
+            taps_done, restart = done
+            (sdir / "done").write_text(key + "\n")
+            stagecache.store(cache, key, sdir)
         return True
+
+    def _run_stage(self, i: int, st: Prepare | TapStage, sdir: Path, taps_done: int,
+                   restart: Path | None, progress: _Progress) -> tuple[int, Path] | None:
+        """Run (or absorb) one stage; return (taps done so far, last restart) or None."""
+        if isinstance(st, Prepare):
+            seg = sdir / "seg0000"
+            rec = self._segment(seg, lambda: deck.render_prepare(
+                self.proto, self.launcher.np), i, st.kind, None, progress)
+            if rec is None:
+                return None
+            self.initial = rec["taps"][0] if rec["taps"] else {}
+            return taps_done, seg / "end.restart"
+        assert isinstance(st, TapStage) and restart is not None
+        targeted = st.kind == "compact" and st.target_phi is not None
+        seg_len = st.check_every if targeted else st.restart_every
+        kept_p = {taps_done + t for t in st.kept("particles")}
+        kept_c = {taps_done + t for t in st.kept("contacts")}
+        local, j = 0, 0
+        while local < st.taps:
+            a, b = local + 1, min(st.taps, local + seg_len)
+            ga, gb = taps_done + a, taps_done + b
+            seg = sdir / f"seg{j:04d}"
+            # The segment's last state is always kept: it carries phi for the compaction
+            # test and the stage's end state that a '+pairs' schedule of the next stage needs.
+            kp = sorted({t for t in kept_p if ga <= t <= gb} | {gb})
+            kc = sorted({t for t in kept_c if ga <= t <= gb}
+                        | ({gb} if (b == st.taps or targeted) else set()))
+            rel = deck.relpath(restart, seg)
+            rec = self._segment(seg, lambda i=i, ga=ga, gb=gb, rel=rel, kp=kp, kc=kc:
+                                deck.render_taps(self.proto, i, ga, gb, rel, kp, kc,
+                                                 self.launcher.np),
+                                i, st.kind, st, progress)
+            if rec is None:
+                return None
+            restart = seg / "end.restart"
+            local, j = b, j + 1
+            last = rec["taps"][-1]
+            if targeted and (last.get("phi_surface") or 0.0) >= st.target_phi:
+                progress.note(f"compaction reached phi_surface = {last['phi_surface']:.4f} "
+                              f">= {st.target_phi} after {local} taps")
+                progress.tap(st.taps - local)
+                break
+        return taps_done + local, restart
 
     def _segment(self, seg: Path, render: Callable[[], str], stage_index: int, kind: str,
                  stage: TapStage | None, progress: _Progress) -> dict[str, Any] | None:
@@ -304,7 +318,7 @@ class Runner:
             "np": self.launcher.np, "timestep_s": self.dt,
             "steps_per_period": self.steps_per_period,
             "clock": "taps", "stages": stages,
-            "initial": {k: self.initial.get(k) for k in ("phi_surface", "phi_bulk",
+            "initial": {k: self.initial.get(k) for k in ("phi_surface", "phi_bulk", "phi_com",
                                                           "wall_load_N", "kinetic_energy_J")},
             "taps": records,
         }

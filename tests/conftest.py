@@ -1,0 +1,45 @@
+"""Shared fixtures: the real LIGGGHTS binary and one tiny run reused by many tests."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+DATA = Path(__file__).parent / "data"
+
+
+def _liggghts() -> str | None:
+    return shutil.which(os.environ.get("TAPLAB_LIGGGHTS", "liggghts"))
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if _liggghts():
+        return
+    if os.environ.get("CI"):
+        return  # in CI a missing LIGGGHTS must fail loudly, not skip
+    skip = pytest.mark.skip(reason="LIGGGHTS not installed (make setup installs it)")
+    for item in items:
+        if "liggghts" in item.keywords:
+            item.add_marker(skip)
+
+
+@pytest.fixture(scope="session")
+def liggghts_bin() -> str:
+    exe = _liggghts()
+    if exe is None:
+        pytest.fail("LIGGGHTS binary not found")
+    return exe
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory: pytest.TempPathFactory, liggghts_bin: str) -> Path:
+    """The shipped ``tiny`` protocol, run once for the session (about 20 s on one core)."""
+    from taplab.workflow import protocol
+    from taplab.workflow.runner import RunOptions, Runner
+
+    out = tmp_path_factory.mktemp("tiny") / "run"
+    Runner(protocol.read("tiny"), out, RunOptions(progress=False)).run()
+    return out

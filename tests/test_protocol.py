@@ -1,0 +1,117 @@
+"""Protocol files: every shipped one loads; bad input names field, value and allowed range."""
+
+from __future__ import annotations
+
+import tomllib
+
+import pytest
+
+from taplab.workflow import protocol, schedule
+from taplab.workflow.cli import main
+from taplab.workflow.errors import InputError
+
+BASE = {"stages": [{"kind": "prepare"}, {"kind": "gentle", "taps": 3}]}
+
+
+def _with(path: str, value) -> dict:
+    doc = {"scene": {}, "stages": [dict(s) for s in BASE["stages"]]}
+    head, _, key = path.rpartition(".")
+    node = doc
+    for part in head.split("."):
+        if part.startswith("stages["):
+            node = node["stages"][int(part[7:-1])]
+        else:
+            node = node.setdefault(part, {})
+    node[key] = value
+    return doc
+
+
+def test_every_shipped_protocol_loads():
+    names = protocol.shipped()
+    assert {"default", "tiny", "aging", "fig1-compaction"} <= set(names)
+    for name in names:
+        for _, proto in protocol.read_variants(name):
+            assert proto.stages[0].kind == "prepare"
+    assert [lbl for lbl, _ in protocol.read_variants("fig1-compaction")] == [
+        "taps=0", "taps=5", "taps=15", "taps=80"]
+    # the sweep shares the preparation: one prepared pack serves the four runs
+    keys = {p.stage_hash(0) for _, p in protocol.read_variants("fig1-compaction")}
+    assert len(keys) == 1
+
+
+@pytest.mark.parametrize(("path", "value", "field", "allowed"), [
+    ("stages[1].amplitude_m", 0.0, "stages[1].amplitude_m", "(0"),
+    ("stages[1].amplitude_m", -5e-8, "stages[1].amplitude_m", "(0"),
+    ("scene.vibration.frequency_hz", 0.0, "scene.vibration.frequency_hz", "(0"),
+    ("scene.cell.window_x_diameters", 3.0, "scene.cell.window_x_diameters", "[4"),
+    ("scene.numerics.dt_fraction", 0.6, "scene.numerics.dt_fraction", "max_stable_fraction"),
+    ("scene.beads.colour", "red", "scene.beads.colour", "known keys"),
+    ("stages[1].kind", "shake", "stages[1].kind", "gentle"),
+    ("scene.fluid.kind", "oil", "scene.fluid.kind", "'water'"),
+    ("stages[1].taps", 2.5, "stages[1].taps", "integer"),
+    ("stages[1].keep_particles", "log:x", "stages[1].keep_particles", "log:N"),
+])
+def test_bad_values_name_field_value_and_range(path, value, field, allowed):
+    with pytest.raises(InputError) as err:
+        protocol.from_dict(_with(path, value), "p.toml")
+    assert err.value.field == field
+    assert repr(value) in str(err.value)
+    assert allowed in str(err.value)
+
+
+def test_missing_stage_kind_and_missing_stages_are_refused():
+    with pytest.raises(InputError, match=r"stages\[0\]\.kind"):
+        protocol.from_dict({"stages": [{"seed": 100003}]})
+    with pytest.raises(InputError, match="stages"):
+        protocol.from_dict({"stages": []})
+
+
+def test_unstable_step_is_accepted_only_when_forced():
+    doc = _with("scene.numerics.dt_fraction", 0.6)
+    doc["scene"]["numerics"]["force_dt"] = True
+    assert protocol.from_dict(doc).scene.numerics.dt_fraction == 0.6
+
+
+def test_hash_ignores_name_and_follows_inputs():
+    a = protocol.from_dict({**BASE, "name": "a"})
+    b = protocol.from_dict({**BASE, "name": "b"})
+    c = protocol.from_dict(_with("stages[1].amplitude_m", 6e-8))
+    assert a.run_hash() == b.run_hash() != c.run_hash()
+    assert a.stage_hash(0) == c.stage_hash(0)  # same preparation: shareable
+
+
+def test_schedules():
+    assert schedule.parse("all", 3) == [1, 2, 3]
+    assert schedule.parse("every:4", 10) == [4, 8, 10]
+    assert schedule.parse("log:1", 100) == [1, 10, 100]
+    assert schedule.parse("log:1+pairs", 100) == [1, 9, 10, 99, 100]
+    assert schedule.parse("list:2,5", 5) == [2, 5]
+    assert schedule.parse("none", 5) == []
+
+
+def test_cli_bad_protocol_exits_2_without_traceback(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[[stages]]\nkind = "prepare"\n[[stages]]\nkind = "gentle"\n'
+                   "amplitude_m = -1e-9\n")
+    assert main(["deck", str(bad), "--out", str(tmp_path / "d")]) == 2
+    err = capsys.readouterr().err
+    assert "stages[1].amplitude_m" in err and "-1e-09" in err and "Traceback" not in err
+
+
+def test_cli_invalid_toml_exits_2(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[[stages]\n")
+    assert main(["deck", str(bad), "--out", str(tmp_path / "d")]) == 2
+    assert "valid TOML" in capsys.readouterr().err
+
+
+def test_cli_missing_liggghts_exits_2(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("TAPLAB_LIGGGHTS", "no-such-liggghts-binary")
+    assert main(["run", "tiny", "--out", str(tmp_path / "r"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "LIGGGHTS not found" in err and "Traceback" not in err
+
+
+def test_shipped_files_are_valid_toml():
+    for path in protocol.shipped().values():
+        tomllib.loads(path.read_text())

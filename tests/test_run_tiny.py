@@ -1,0 +1,124 @@
+"""Integration tests on the shipped tiny protocol against the real LIGGGHTS (~140 beads)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+
+import h5py
+import numpy as np
+import pytest
+
+from taplab.workflow import deck, protocol
+
+pytestmark = pytest.mark.liggghts
+
+
+def test_run_writes_summary_h5_and_every_tap(tiny_run):
+    s = json.loads((tiny_run / "summary.json").read_text())
+    proto = protocol.read("tiny")
+    n_taps = sum(st.taps for st in proto.stages[1:])
+    assert s["status"] == "complete"
+    assert s["liggghts_version"].startswith("3.8")
+    assert s["n_particles"] == proto.scene.cell.count(proto.scene.beads)
+    assert [t["index"] for t in s["taps"]] == list(range(1, n_taps + 1))
+    for t in s["taps"]:
+        assert {"index", "stage", "amplitude_m", "gamma", "phi_surface", "phi_bulk",
+                "sliding_fraction"} <= set(t)
+        assert t["gamma"] == pytest.approx(proto.scene.vibration.gamma(t["amplitude_m"]))
+    with h5py.File(tiny_run / "run.h5") as h5:
+        assert h5["taps/phi_surface"].attrs["units"] == "1"
+        st = h5["states/000003"]
+        assert st["particles/position"].attrs["units"] == "m"
+        assert st["pairs/force_normal"].attrs["units"] == "N"
+        assert st["pairs/history"].attrs["units"] == "m"
+        assert len(st["particles/id"]) == s["n_particles"]
+        assert st["pairs/id_i"].dtype == np.int64
+
+
+def test_settled_pack_is_a_random_pack_carried_by_the_walls(tiny_run):
+    """Loose random pack (friction 0.5): phi_bulk between random loose and random close.
+
+    The wall load must equal the buoyant weight sum(m) g': at rest the drag vanishes and the
+    beads' weight has nowhere else to go. 2% covers the residual kinetic energy and the
+    inertia of beads still settling (measured: < 0.1%).
+    """
+    s = json.loads((tiny_run / "summary.json").read_text())
+    with h5py.File(tiny_run / "run.h5") as h5:
+        r = h5["states/000000/particles/radius"][()]
+    proto = protocol.read("tiny")
+    weight = float(np.sum(proto.scene.beads.density_kg_m3 * 4 / 3 * math.pi * r**3))
+    weight *= proto.scene.gravity
+    assert s["initial"]["wall_load_N"] == pytest.approx(weight, rel=0.02)
+    for t in s["taps"]:
+        assert t["wall_load_N"] == pytest.approx(weight, rel=0.02)
+    # random loose packing of frictional spheres ~0.55, random close packing 0.64; a window
+    # this small scatters by ~0.02 around its mean.
+    assert 0.53 < s["initial"]["phi_bulk"] < 0.64
+
+
+def test_cell_follows_the_commanded_waveform_and_returns_to_rest(tiny_run, tmp_path,
+                                                                  liggghts_bin):
+    """The mesh's reference point against the Fourier series of the commanded motion.
+
+    LIGGGHTS advances the mesh with the analytic velocity, position += v(t_n) dt, which is the
+    midpoint rule of the series: the mesh sits at z(t + dt/2) - z(dt/2) to O(dt^2). Against
+    that the error must be below 1e-3 of the amplitude (measured 3e-6); the unshifted series
+    differs by at most dt * max|v| (1% of A here), which is physically a 0.13 us lag.
+    """
+    proto = protocol.read("tiny")
+    dt, n = proto.scene.timestep()
+    prep = tiny_run / "stages" / "00-prepare" / "seg0000"
+    for f in ("end.restart", "cell.stl"):
+        (tmp_path / f).write_bytes((prep / f).read_bytes())
+    (tmp_path / "dumps").mkdir()
+    amp = proto.stages[2].amplitude_m
+    text = deck.render_taps(proto, 2, 1, 1, "end.restart", [], [])
+    (tmp_path / "deck.in").write_text(text.replace("thermo          1000000000",
+                                                   "thermo          7"))
+    subprocess.run([liggghts_bin, "-in", "deck.in", "-log", "log", "-screen", "/dev/null"],
+                   cwd=tmp_path, check=True, stdin=subprocess.DEVNULL)
+    rows = [(int(f[0]), float(f[4])) for f in (ln.split() for ln in open(tmp_path / "log"))
+            if len(f) == 5 and f[0].isdigit()]
+    steps, z = np.array(rows).T
+    steps -= steps[0]
+    during = steps <= proto.scene.vibration.cycles * n
+    vib = proto.scene.vibration
+    t = steps[during] * dt
+    zc = vib.kinematics(amp, t + dt / 2)[0] - vib.kinematics(amp, np.array([dt / 2]))[0]
+    assert np.max(np.abs(z[during] - zc)) < 1e-3 * amp
+    vmax = np.max(np.abs(vib.kinematics(amp, np.linspace(0, 1e-3, 20001))[1]))
+    zs = vib.kinematics(amp, t)[0]
+    assert np.max(np.abs(z[during] - zs)) <= dt * vmax * 1.01
+    # after whole periods the cell is back at rest: round-off only
+    assert abs(z[-1]) < 1e-9 * amp
+
+
+def test_strong_taps_compact_a_loose_pack_more_than_gentle_ones(tmp_path, monkeypatch,
+                                                                 liggghts_bin):
+    """From one loose pack (shared through the stage cache), 3 strong or 3 gentle taps.
+
+    phi_com (from the centre of mass, printed by LIGGGHTS at every rest state) resolves
+    changes of 1e-4 on 140 beads. Strong taps (Gamma ~ 34) must compact the loose pack, and
+    at least twice as much as gentle ones (Gamma ~ 5.6) do; the factor 2 leaves room for the
+    gentle taps' own compaction of a loose pack, which the paper also reports.
+    """
+    from taplab.workflow.runner import RunOptions, Runner
+
+    monkeypatch.setenv("TAPLAB_CACHE", str(tmp_path / "cache"))
+    base = {"scene": {"cell": {"window_x_diameters": 5.0, "window_y_diameters": 5.0,
+                               "fill_height_diameters": 5.0},
+                      "vibration": {"cycles": 2}, "relaxation": {"max_s": 6e-3}},
+            "stages": [{"kind": "prepare"}]}
+    gain = {}
+    for kind, amp in (("compact", 300e-9), ("gentle", 50e-9)):
+        doc = {**base, "stages": [*base["stages"],
+                                  {"kind": kind, "amplitude_m": amp, "taps": 3,
+                                   "keep_contacts": "none"}]}
+        s = Runner(protocol.from_dict(doc), tmp_path / kind, RunOptions(progress=False)).run()
+        gain[kind] = s["taps"][-1]["phi_com"] - s["initial"]["phi_com"]
+    # the second run reused the first one's preparation
+    assert (tmp_path / "cache").is_dir()
+    assert gain["compact"] > 1e-3
+    assert gain["compact"] > 2 * gain["gentle"]

@@ -1,0 +1,69 @@
+"""Finished stages shared between run directories, keyed by the hash of the stage prefix.
+
+Two protocols whose scene and first k stages are equal produce the same files for those
+stages (decks name the stage key, not the run), so a finished stage is stored once under
+``CACHE/<stage hash>/`` and linked into any run that needs it instead of being recomputed.
+The cache is ``$TAPLAB_CACHE`` (``off`` disables it), else ``$XDG_CACHE_HOME/taplab/stages``,
+else ``~/.cache/taplab/stages``. Files are hard-linked when cache and run share a file system.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+from pathlib import Path
+
+COMPLETE = "COMPLETE"
+
+
+def cache_root() -> Path | None:
+    """The stage cache directory, or ``None`` when disabled."""
+    env = os.environ.get("TAPLAB_CACHE")
+    if env is not None:
+        return None if env.strip().lower() in ("", "off", "0", "none") else Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "taplab" / "stages"
+
+
+def _link_tree(src: Path, dst: Path) -> None:
+    def link(s: str, d: str) -> None:
+        try:
+            os.link(s, d)
+        except OSError:
+            shutil.copy2(s, d)
+
+    shutil.copytree(src, dst, copy_function=link)
+
+
+def fetch(root: Path | None, key: str, stage_dir: Path) -> bool:
+    """Put the cached stage ``key`` at ``stage_dir`` if the cache has it; True if it did."""
+    if root is None:
+        return False
+    src = root / key
+    if not (src / COMPLETE).exists():
+        return False
+    if stage_dir.exists():
+        shutil.rmtree(stage_dir)
+    stage_dir.parent.mkdir(parents=True, exist_ok=True)
+    _link_tree(src, stage_dir)
+    (stage_dir / COMPLETE).unlink(missing_ok=True)
+    return True
+
+
+def store(root: Path | None, key: str, stage_dir: Path) -> None:
+    """Copy a finished stage into the cache (atomically: a temporary name, then rename)."""
+    if root is None or (root / key / COMPLETE).exists():
+        return
+    root.mkdir(parents=True, exist_ok=True)
+    tmp = root / f".{key}.{os.getpid()}.part"
+    with contextlib.suppress(FileNotFoundError):
+        shutil.rmtree(tmp)
+    try:
+        _link_tree(stage_dir, tmp)
+        (tmp / COMPLETE).write_text(key + "\n")
+        with contextlib.suppress(FileNotFoundError):
+            shutil.rmtree(root / key)
+        os.replace(tmp, root / key)
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)
