@@ -31,6 +31,13 @@ RANGES_FILE = "colour_ranges.json"
 SLID_GROUPS: tuple[str, ...] = ("analysis/yields/{tap:06d}",)
 
 
+#: Percentile of each state's values that sets the top of a colour scale (the largest over
+#: the states counts). Not the maximum: rattlers of a tap move by ~10 x the median (seen on
+#: the shipped ``tiny`` protocol) and a few contacts carry far more than the exponential
+#: tail, which would leave every other arrow or tube invisible.
+SCALE_PERCENTILE: dict[str, float] = {"force": 99.0, "speed": 99.0, "displacement": 95.0}
+
+
 @dataclass
 class RunView:
     """Lazy read access to one run directory for rendering.
@@ -112,6 +119,11 @@ class RunView:
                             ) from None
         return ds[()]
 
+    def stage_of(self, tap: int) -> str:
+        """Name of the protocol stage that produced state ``tap`` (attribute ``stage``)."""
+        value = self.h5[f"states/{tap:06d}"].attrs.get("stage", "")
+        return value.decode() if isinstance(value, bytes) else str(value)
+
     def has(self, tap: int, group: str, name: str) -> bool:
         return f"states/{tap:06d}/{group}/{name}" in self.h5
 
@@ -190,7 +202,7 @@ class RunView:
             # Wall contacts without a tangential spring cannot be tested: pairs only.
             before.walls = after.walls = None
         box = self.box()
-        periodic = [a for a, w in ((0, "x_lo"), (1, "y_lo")) if w not in box.walls]
+        periodic = periodic_axes(box)
         if before.box is None and periodic:
             bounds = np.array([[box.lo[a], box.hi[a]] for a in range(3)])
             for a in {0, 1, 2} - set(periodic):
@@ -251,8 +263,8 @@ def _pair_index(ids: np.ndarray, id_i: np.ndarray, id_j: np.ndarray) -> tuple[np
 def displacement(run: RunView, tap: int, since: int, affine: bool = False) -> np.ndarray:
     """Displacement (n, 3) in m of the beads of state ``tap`` since state ``since``.
 
-    Beads are matched by id; a bead absent from ``since`` gets zero. A jump larger than half
-    the window in x or y is a periodic wrap, not a motion, and is folded back.
+    Beads are matched by id; a bead absent from ``since`` gets zero. Along a periodic axis a
+    jump larger than half the window is a wrap, not a motion, and is folded back.
     """
     ids = run.read(tap, "particles", "id")
     pos = run.read(tap, "particles", "position")
@@ -264,7 +276,7 @@ def displacement(run: RunView, tap: int, since: int, affine: bool = False) -> np
     u = np.zeros_like(pos)
     u[found] = pos[found] - pos0[order][k][found]
     box = run.box()
-    for axis in (0, 1):
+    for axis in periodic_axes(box):
         length = box.hi[axis] - box.lo[axis]
         u[:, axis] -= length * np.round(u[:, axis] / length)
     if not affine:
@@ -282,7 +294,20 @@ def _contacts(run: RunView, tap: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
         w1 = run.read(tap, "walls", "pos_contact")
         wf = np.linalg.norm(run.read(tap, "walls", "force_normal"), axis=1)
         p0, p1, fn = np.concatenate([p0, w0]), np.concatenate([p1, w1]), np.concatenate([fn, wf])
-    return p0.reshape(-1, 3), p1.reshape(-1, 3), fn
+    p0, p1 = p0.reshape(-1, 3), p1.reshape(-1, 3)
+    # LIGGGHTS reports the far bead of a contact across a periodic side at its wrapped
+    # position: take the nearest image so that the tube joins the two touching surfaces.
+    box = run.box()
+    branch = p1 - p0
+    for axis in periodic_axes(box):
+        length = box.hi[axis] - box.lo[axis]
+        branch[:, axis] -= length * np.round(branch[:, axis] / length)
+    return p0, p0 + branch, fn
+
+
+def periodic_axes(box: sc.Box) -> list[int]:
+    """Lateral axes without walls: the window is periodic along them."""
+    return [a for a, wall in ((0, "x_lo"), (1, "y_lo")) if wall not in box.walls]
 
 
 def _previous(run: RunView, tap: int) -> int:
@@ -295,13 +320,13 @@ def _previous(run: RunView, tap: int) -> int:
 
 
 def colour_ranges(run: RunView, key: str, taps: Sequence[int] | None = None,
-                  affine: bool = False) -> dict[str, float]:
-    """Colour scale of ``key`` over the kept states (all of them unless ``taps`` is given).
+                  affine: bool = False, stage: str | None = None) -> dict[str, float]:
+    """Colour scale of ``key`` over kept states: all of them, those of one ``stage``, or ``taps``.
 
-    ``key`` is ``"force"`` (hi = largest 99.5th percentile of |f_n| over the states,
+    ``key`` is ``"force"`` (hi = largest :data:`SCALE_PERCENTILE` of |f_n| over the states,
     mean = mean |f_n|), ``"speed"``, ``"displacement"`` (between consecutive states) or a
-    bead field with a fixed scale. Percentiles, not maxima, so that one rattler does not
-    squash the scale. Run-wide values are cached in ``figures/scenes/colour_ranges.json``.
+    bead field with a fixed scale. Values above the top saturate. Run-wide and stage-wide
+    values are cached in ``figures/scenes/colour_ranges.json``.
     """
     if key == "coordination":  # a bead has at most 12 touching equal neighbours
         return {"lo": 0.0, "hi": 12.0}
@@ -312,13 +337,19 @@ def colour_ranges(run: RunView, key: str, taps: Sequence[int] | None = None,
         r = run.read(run.taps()[0], "particles", "radius")
         return {"lo": float(r.min()), "hi": float(r.max())}
     all_taps = run.taps()
-    use = list(all_taps if taps is None else taps)
     cache_key = f"{key}{'_lab' if affine else ''}"
+    if stage is not None and taps is None:
+        taps = [t for t in all_taps if run.stage_of(t) == stage]
+        cache_key += f"@{stage}"
+        cacheable = True
+    else:
+        cacheable = taps is None
+    use = list(all_taps if taps is None else taps)
     st = run.layout.h5.stat()
     stamp = f"{st.st_size}:{st.st_mtime_ns}"
     cache_path = run.scene_dir / RANGES_FILE
     cache: dict[str, Any] = {}
-    if taps is None and cache_path.is_file():
+    if cacheable and cache_path.is_file():
         try:
             cache = store.read_json(cache_path)
         except ValueError:
@@ -330,24 +361,24 @@ def colour_ranges(run: RunView, key: str, taps: Sequence[int] | None = None,
         if key == "force":
             fn = _contacts(run, tap)[2]
             if len(fn):
-                hi = max(hi, float(np.percentile(fn, 99.5)))
+                hi = max(hi, float(np.percentile(fn, SCALE_PERCENTILE["force"])))
                 total += float(fn.sum())
                 count += len(fn)
         elif key == "speed":
             v = np.linalg.norm(run.read(tap, "particles", "velocity"), axis=1)
-            hi = max(hi, float(np.percentile(v, 99.5)))
+            hi = max(hi, float(np.percentile(v, SCALE_PERCENTILE["speed"])))
         elif key == "displacement":
             i = all_taps.index(tap)
             if i == 0:
                 continue
             u = np.linalg.norm(displacement(run, tap, all_taps[i - 1], affine), axis=1)
-            hi = max(hi, float(np.percentile(u, 99.5)))
+            hi = max(hi, float(np.percentile(u, SCALE_PERCENTILE["displacement"])))
         else:
             raise InputError("--field", key, f"one of {', '.join(sc.BEAD_FIELDS)}")
     out = {"lo": 0.0, "hi": hi if hi > 0 else 1.0}
     if key == "force":
         out["mean"] = total / count if count else 0.0
-    if taps is None:
+    if cacheable:
         cache = {k: v for k, v in cache.items() if cache.get("run_h5") == stamp}
         cache.update({"run_h5": stamp, cache_key: out})
         store.write_json_atomic(cache_path, cache)
@@ -381,8 +412,8 @@ class RenderOptions:
             raise InputError("--clip-at", self.clip_at, "a fraction of the cell in [0, 1]")
         if self.min_force < 0:
             raise InputError("--min-force", self.min_force, ">= 0 (a multiple of mean |f_n|)")
-        if self.scale_over not in ("run", "shown"):
-            raise InputError("--scale", self.scale_over, "one of run, shown")
+        if self.scale_over not in ("run", "stage", "shown"):
+            raise InputError("--scale", self.scale_over, "one of run, stage, shown")
         if min(self.size) < 16 or max(self.size) > 8192:
             raise InputError("--size", "x".join(map(str, self.size)),
                              "WIDTHxHEIGHT with 16 <= each <= 8192 pixels")
@@ -411,7 +442,8 @@ def prepare(run: RunView, tap: int, opts: RenderOptions,
         a = "xyz".index(opts.clip_axis)
         clip = sc.Clip(opts.clip_axis, box.lo[a] + opts.clip_at * (box.hi[a] - box.lo[a]),
                        opts.clip_keep)
-    over = None if opts.scale_over == "run" else list(shown or [tap])
+    over = None if opts.scale_over in ("run", "stage") else list(shown or [tap])
+    stage = run.stage_of(tap) if opts.scale_over == "stage" else None
     pos = run.read(tap, "particles", "position")
     rad = run.read(tap, "particles", "radius")
     frame = sc.Frame(pos, rad)
@@ -437,14 +469,14 @@ def prepare(run: RunView, tap: int, opts: RenderOptions,
         else:
             since = opts.since if opts.since is not None else _previous(run, tap)
             values = np.linalg.norm(displacement(run, tap, since, opts.lab_frame), axis=1)
-        rng = colour_ranges(run, fld, over, opts.lab_frame)
+        rng = colour_ranges(run, fld, over, opts.lab_frame, stage)
         frame.bead_field = values
         spec.colour = sc.ColourRange(rng["lo"], rng["hi"], label, units)
     elif opts.scene in ("forces", "sliding"):
         p0, p1, fn = _contacts(run, tap)
         frame.seg_i, frame.seg_j, frame.force_n = p0, p1, fn
         if opts.scene == "forces":
-            rng = colour_ranges(run, "force", over)
+            rng = colour_ranges(run, "force", over, stage=stage)
             spec.colour = sc.ColourRange(0.0, rng["hi"], "normal force f_n", "N")
             spec.min_force = opts.min_force * rng["mean"]
             frame.notes.append(f"tubes: f_n >= {opts.min_force:g} x the run's mean f_n "
@@ -475,7 +507,7 @@ def prepare(run: RunView, tap: int, opts: RenderOptions,
         since = opts.since if opts.since is not None else _previous(run, tap)
         run.check_tap(since)
         frame.displacement = displacement(run, tap, since, opts.lab_frame)
-        rng = colour_ranges(run, "displacement", over, opts.lab_frame)
+        rng = colour_ranges(run, "displacement", over, opts.lab_frame, stage)
         spec.colour = sc.ColourRange(0.0, rng["hi"], "displacement |u|", "m")
         frame.notes.append(f"displacement since state {since}"
                            + ("" if opts.lab_frame else ", affine part removed"))
@@ -638,9 +670,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--lab-frame", action="store_true",
                    help="keep the affine part of the displacement (default: removed, since "
                         "only relative motion rearranges contacts)")
-    p.add_argument("--scale", choices=("run", "shown"), default="run",
-                   help="colour scale over all kept states of the run (default, cached) or "
-                        "over the rendered taps only")
+    p.add_argument("--scale", choices=("run", "stage", "shown"), default="run",
+                   help="colour scale over all kept states of the run (default), over those "
+                        "of the shown state's stage (gentle taps move beads by nm, compaction "
+                        "taps by um: 'stage' resolves the former), or over the rendered taps "
+                        "only; run and stage scales are cached")
     p.add_argument("--beads", choices=("auto", "glyph", "imposter"), default="auto",
                    help="sphere drawing: glyph meshes, shaded point imposters, or auto "
                         f"(glyphs up to {sc.GLYPH_LIMIT} beads)")

@@ -577,7 +577,8 @@ def draw(plotter: Any, frame: Frame, spec: SceneSpec) -> dict[str, float]:
         if moving.any():
             cloud = pv.PolyData(pos[moving])
             cloud["u"] = u[moving]
-            cloud["length"] = umag[moving] * scale
+            # Arrows saturate at the top of the scale, like the colours do.
+            cloud["length"] = np.minimum(umag[moving], spec.colour.hi) * scale
             cloud["value"] = umag[moving]
             arrow = _arrow()
             arrows = cloud.glyph(geom=arrow, orient="u", scale="length", factor=1.0)

@@ -215,7 +215,7 @@ def test_cell_box_follows_params_and_lists_the_walls(run_dir: Path) -> None:
 def test_force_scale_is_fixed_over_the_run_and_cached(run_dir: Path) -> None:
     with h5py.File(run_dir / "run.h5") as h5:
         taps = sorted(int(k) for k in h5["states"])
-        per_tap = [np.percentile(_pairs_fn(h5, t), 99.5) for t in taps]
+        per_tap = [np.percentile(_pairs_fn(h5, t), cr.SCALE_PERCENTILE["force"]) for t in taps]
         mean = np.mean(np.concatenate([_pairs_fn(h5, t) for t in taps]))
     with cr.RunView(run_dir) as run:
         rng = cr.colour_ranges(run, "force")
@@ -331,7 +331,7 @@ def test_colour_bar_and_mapper_carry_the_run_range_not_the_frame_range(
         run_hi = cr.colour_ranges(run, "force")["hi"]
         for tap in (1, 5):
             frame, spec = cr.prepare(run, tap, cr.RenderOptions("forces", min_force=0.0))
-            frame_hi = np.percentile(frame.force_n, 99.5)
+            frame_hi = np.percentile(frame.force_n, cr.SCALE_PERCENTILE["force"])
             plotter = sc.offscreen_plotter((120, 120))
             try:
                 sc.draw(plotter, frame, spec)
@@ -419,3 +419,54 @@ def test_cli_writes_png_movie_and_vtk(run_dir: Path, render_ok: None, tmp_path: 
         # Kept states 1, 2, 5: the first state (0) has no previous one to move from.
         assert im.n_frames == 3
     assert (tmp_path / "vtk" / "beads_000005.vtu").is_file()
+
+
+# ------------------------------------------------------------------------- a real run
+
+
+@pytest.fixture
+def real_run(tiny_run: Path, tmp_path: Path) -> Path:
+    """A private copy of the session's tiny LIGGGHTS run (rendering writes a scale cache)."""
+    import shutil
+
+    dst = tmp_path / "tiny"
+    shutil.copytree(tiny_run, dst)  # with stages/: run.h5 links to their states.h5
+    return dst
+
+
+@pytest.mark.liggghts
+@pytest.mark.render
+def test_real_run_contacts_scenes_vtk_and_report(real_run: Path, render_ok: None) -> None:
+    from taplab.analysis import report
+
+    with cr.RunView(real_run) as run:
+        taps = run.taps()
+        last = taps[-1]
+        box = run.box()
+        p0, p1, fn = cr._contacts(run, last)
+        n_pairs = len(run.read(last, "pairs", "id_i"))
+        rmax = float(run.read(last, "particles", "radius").max())
+        # Touching beads: a contact is at most two radii long once the far bead of a contact
+        # across the periodic side is taken at its nearest image (LIGGGHTS stores it wrapped,
+        # up to a window width away). 1e-9 relative: overlaps are positive, so this is slack.
+        seg = np.linalg.norm(p1 - p0, axis=1)
+        assert seg[:n_pairs].max() <= 2 * rmax * (1 + 1e-9)
+        assert seg[n_pairs:].max() <= rmax * (1 + 1e-9)  # centre to wall contact point
+        assert (fn > 0).all()
+        # Affine part removed: no net drift left (least squares makes the mean residual vanish
+        # to round-off, ~1e-12 of the rms).
+        u = cr.displacement(run, taps[-2], taps[-3])
+        assert np.linalg.norm(u.mean(axis=0)) < 1e-9 * np.sqrt(np.mean(u ** 2))
+        assert "x_lo" not in box.walls and "y_lo" in box.walls  # tiny: periodic in x only
+        for scene in sc.SCENES:
+            frame, spec = cr.prepare(run, last, cr.RenderOptions(scene, size=(200, 200)))
+            _not_blank(sc.render_image(frame, spec, (200, 200)))
+        files = cr.export_vtk(run, [last], real_run / "vtk")
+    import meshio
+
+    beads = meshio.read(real_run / "vtk" / f"beads_{last:06d}.vtu")
+    with h5py.File(real_run / "run.h5") as h5:
+        assert len(beads.points) == len(h5[f"states/{last:06d}/particles/id"])
+    assert len(files) == 6
+    page = report.write_report(real_run, size=(200, 200)).read_text()
+    assert "<h2>Rendered scenes</h2>" in page and "stages" in page
