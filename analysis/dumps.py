@@ -2,8 +2,9 @@
 
 Both readers are generators that hold one snapshot in memory at a time, so a dump of any
 length is read with memory bounded by its largest snapshot. Files ending in ``.gz`` are read
-through gzip. The numeric block of a snapshot is parsed by one numpy call; only when that
-fails is the block re-read line by line to name the offending line.
+through gzip. The numeric block of a snapshot is parsed by one vectorised call (pandas' C
+tokenizer, or ``np.fromstring``); only when that fails is the block re-read line by line to
+name the offending line.
 
 Column layout of ``compute pair/gran/local`` and ``compute wall/gran/local``
 ----------------------------------------------------------------------------
@@ -213,11 +214,15 @@ def open_text(path: str | os.PathLike[str]) -> io.TextIOBase:
 
 
 class _Lines:
-    """A text file read line by line with the 1-based number of the last line read."""
+    """A dump read line by line with the 1-based number of the last line read.
+
+    The file is read as bytes: header lines are decoded, numeric blocks go to the parser
+    undecoded (decoding 2 MB of digits per snapshot costs as much as parsing them).
+    """
 
     def __init__(self, path: str):
         self.path = path
-        self.fh = open_text(path)
+        self.fh = gzip.open(path, "rb") if path.endswith(".gz") else open(path, "rb")
         self.lineno = 0
 
     def close(self) -> None:
@@ -227,9 +232,9 @@ class _Lines:
         line = self.fh.readline()
         if line:
             self.lineno += 1
-        return line
+        return line.decode("ascii", errors="replace")
 
-    def readlines(self, n: int) -> list[str]:
+    def readlines(self, n: int) -> list[bytes]:
         lines = list(itertools.islice(self.fh, n))
         self.lineno += len(lines)
         return lines
@@ -283,22 +288,60 @@ def _parse_block(src: _Lines, index: int, n_rows: int, n_cols: int) -> np.ndarra
                     f"file ends after {len(lines)} of {n_rows} rows (truncated)")
     if n_rows == 0:
         return np.empty((0, n_cols))
-    text = "".join(lines)
+    values = _parse_numbers(b"".join(lines), n_rows, n_cols)
+    if values is None:
+        _locate_bad_line(src.path, index, lines, first, n_cols)
+        raise _fail(src.path, index, first, "numeric block could not be parsed")
+    return values
+
+
+def _parse_numbers(text: bytes, n_rows: int, n_cols: int) -> np.ndarray | None:
+    """Parse a block of numbers in one vectorised call; ``None`` if it is not n_rows x n_cols.
+
+    pandas' C tokenizer is used when available: it is faster than ``np.fromstring`` on dump
+    text (compare the two "per block" rows of benchmarks/bench_dumps.py) and gives the same
+    correctly rounded doubles (tests/test_dumps.py round-trips repr() of random doubles).
+    A NaN makes the caller check the block line by line, since the C tokenizer fills a short
+    row with NaN instead of failing; a genuine "nan" in the file then passes that check.
+    """
+    try:
+        import pandas as pd
+    except ImportError:  # pragma: no cover - pandas is a dependency
+        pd = None
+    if pd is not None:
+        try:
+            arr = pd.read_csv(io.BytesIO(text), sep=" ", header=None, engine="c", low_memory=False,
+                              dtype=np.float64).to_numpy()
+        except (ValueError, pd.errors.ParserError):
+            return None
+        if arr.shape[1] == n_cols + 1 and np.isnan(arr[:, -1]).all():
+            arr = arr[:, :-1]  # LIGGGHTS ends every row with a space
+        if arr.shape != (n_rows, n_cols):
+            return None
+        if np.isnan(arr).any():
+            return None if _has_short_row(text, n_cols) else np.ascontiguousarray(arr)
+        return arr
     try:
         with warnings.catch_warnings():
             # numpy warns (and stops) on the first token that is not a number
             warnings.simplefilter("error")
-            values = np.fromstring(text, dtype=float, sep=" ")
+            values = np.fromstring(text.decode("ascii", errors="replace"), dtype=float,
+                                   sep=" ")
     except (ValueError, DeprecationWarning):
-        values = None
-    if values is None or values.size != n_rows * n_cols:
-        _locate_bad_line(src.path, index, lines, first, n_cols)
-        raise _fail(src.path, index, first, "numeric block could not be parsed")
+        return None
+    if values.size != n_rows * n_cols:
+        return None
     return values.reshape(n_rows, n_cols)
 
 
-def _locate_bad_line(path: str, index: int, lines: list[str], first: int, n_cols: int) -> None:
-    for k, line in enumerate(lines):
+def _has_short_row(text: bytes, n_cols: int) -> bool:
+    return any(len(line.split()) != n_cols for line in text.splitlines())
+
+
+def _locate_bad_line(path: str, index: int, lines: list[bytes], first: int, n_cols: int
+                     ) -> None:
+    for k, raw in enumerate(lines):
+        line = raw.decode("ascii", errors="replace")
         parts = line.split()
         if len(parts) != n_cols:
             raise _fail(path, index, first + k,
