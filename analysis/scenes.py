@@ -28,6 +28,7 @@ can be created.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -301,19 +302,41 @@ def offscreen_plotter(size: tuple[int, int]) -> Any:
         raise RenderUnavailable(f"no off-screen OpenGL context: {exc}") from exc
 
 
-def can_render() -> tuple[bool, str]:
-    """Whether an off-screen frame can be made here, and why not."""
-    try:
-        p = offscreen_plotter((16, 16))
-        import pyvista as pv
+_PROBE = """
+import numpy as np
+from taplab.analysis import scenes
+p = scenes.offscreen_plotter((32, 32))
+import pyvista as pv
+p.add_mesh(pv.Sphere(), color="red")
+img = np.asarray(p.screenshot(return_img=True), dtype=float)
+p.close()
+print("blank" if img.size == 0 or img.std() == 0 else "ok")
+"""
 
-        p.add_mesh(pv.Sphere())
-        img = p.screenshot(return_img=True)
-        p.close()
-    except Exception as exc:
-        return False, str(exc)
-    if img is None or img.size == 0:
-        return False, "off-screen screenshot came back empty"
+
+@functools.cache
+def can_render(timeout_s: float = 120.0) -> tuple[bool, str]:
+    """Whether an off-screen frame can be made here, and why not (asked once per process).
+
+    The probe runs in a child process: a broken OpenGL stack can abort the process that
+    tries it, which must not take a test session or a report down with it.
+    """
+    import subprocess
+    import sys
+
+    env = dict(os.environ)
+    env.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+    try:
+        res = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
+                             timeout=timeout_s, env=env)
+    except subprocess.TimeoutExpired:
+        return False, f"off-screen probe did not finish in {timeout_s:g} s"
+    lines = res.stdout.strip().splitlines()
+    if res.returncode != 0 or not lines:
+        tail = (res.stderr.strip().splitlines() or ["no output"])[-1]
+        return False, f"off-screen probe failed (exit {res.returncode}): {tail}"
+    if lines[-1] != "ok":
+        return False, "off-screen frame came back blank"
     return True, ""
 
 
