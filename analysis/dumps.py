@@ -123,21 +123,41 @@ class Snapshot:
 
     def to_frame(self):
         """Return the columns as a ``pandas.DataFrame`` (vectors split into ``_x, _y, _z``)."""
-        import pandas as pd
-
-        data: dict[str, np.ndarray] = {}
-        for name, arr in self.columns.items():
-            if arr.ndim == 1:
-                data[name] = arr
-            elif arr.shape[1] == 3:
-                for k, axis in enumerate("xyz"):
-                    data[f"{name}_{axis}"] = arr[:, k]
-            else:
-                for k in range(arr.shape[1]):
-                    data[f"{name}_{k}"] = arr[:, k]
-        frame = pd.DataFrame(data)
+        frame = columns_frame(self.columns)
         frame.attrs.update(path=self.path, index=self.index, timestep=self.timestep)
         return frame
+
+
+def columns_frame(columns) -> object:
+    """A ``pandas.DataFrame`` of named arrays; (n, 3) vectors become ``name_x/_y/_z``.
+
+    ``columns`` may be a dict of arrays or an h5py group such as ``/states/000000/pairs`` of
+    ``run.h5``; the ``units`` attributes of a group are kept in ``frame.attrs["units"]``.
+    """
+    import pandas as pd
+
+    data: dict[str, np.ndarray] = {}
+    units: dict[str, str] = {}
+    for name in columns:
+        node = columns[name]
+        arr = np.asarray(node[()] if hasattr(node, "attrs") else node)
+        unit = node.attrs.get("units") if hasattr(node, "attrs") else None
+        if arr.ndim == 1:
+            names = [name]
+            data[name] = arr
+        elif arr.shape[1] == 3:
+            names = [f"{name}_{axis}" for axis in "xyz"]
+        else:
+            names = [f"{name}_{k}" for k in range(arr.shape[1])]
+        if arr.ndim == 2:
+            for k, col in enumerate(names):
+                data[col] = arr[:, k]
+        if unit is not None:
+            units.update(dict.fromkeys(names, unit if isinstance(unit, str) else unit.decode()))
+    frame = pd.DataFrame(data)
+    if units:
+        frame.attrs["units"] = units
+    return frame
 
 
 # --------------------------------------------------------------------------- layout

@@ -162,6 +162,20 @@ def test_custom_dump():
     assert set(np.round(s["radius"] * 1e7).astype(int)) == {215, 235}  # 21.5 and 23.5 um
     frame = s.to_frame()
     assert {"position_x", "velocity_z", "radius", "id"} <= set(frame.columns)
+    assert frame["position_z"].to_numpy().tolist() == s["position"][:, 2].tolist()
+
+
+def test_frame_of_an_h5_group_keeps_units(tmp_path):
+    import h5py
+    from taplab.analysis.dumps import columns_frame
+    from taplab.workflow.store import put
+
+    s = read_local(PAIRS)
+    with h5py.File(tmp_path / "x.h5", "w") as h5:
+        put(h5, "pairs/force", s["force"], "N")
+        put(h5, "pairs/id_i", s["id_i"], "1")
+        frame = columns_frame(h5["pairs"])
+    assert frame.attrs["units"]["force_y"] == "N" and len(frame) == 479
 
 
 def _write_dump(path, rows: np.ndarray, timestep: int) -> None:
