@@ -145,9 +145,18 @@ def pair_keys(pairs: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def wall_keys(walls: Mapping[str, np.ndarray]) -> np.ndarray:
-    """An int64 key per wall contact: (mesh, particle); the triangle may change as it rolls."""
-    return (np.asarray(walls["id_mesh"], np.int64) << _ID_BITS) | np.asarray(
-        walls["id_particle"], np.int64)
+    """An int64 key per wall contact from (mesh, triangle, particle).
+
+    LIGGGHTS keeps one spring per particle and triangle, so a bead that rolls onto the next
+    triangle has a new contact; the key follows that. Bits: mesh 8, triangle 24, particle 31.
+    """
+    mesh = np.asarray(walls["id_mesh"], np.int64)
+    tri = np.asarray(walls["id_triangle"], np.int64)
+    part = np.asarray(walls["id_particle"], np.int64)
+    if len(mesh) and (mesh.max() >= 1 << 8 or tri.max() >= 1 << 24 or part.max() >= 1 << 31
+                      or min(mesh.min(), tri.min(), part.min()) < 0):
+        raise DataError("wall contact ids outside mesh < 256, triangle < 2^24, particle < 2^31")
+    return (mesh << 55) | (tri << 31) | part
 
 
 @dataclass
