@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 import re
 from pathlib import Path
 
@@ -55,6 +56,19 @@ def test_report_groups_figures_and_shows_parameters_and_summary(run_dir: Path) -
     assert "cell.window_x_m" in page and "0.0002835" in page  # 6 x 2.1 x 22.5 µm
     assert "phi_final" in page and "0.52" in page
     assert "kept states" in page
+
+
+def test_compaction_stand_in_only_without_an_analysis_figure(tmp_path: Path) -> None:
+    root = make_synthetic_run(tmp_path / "run")
+    summary = {"taps": [{"index": i, "stage": "gentle", "amplitude_m": 5e-8,
+                         "phi_bulk": 0.60 + 0.001 * i} for i in range(1, 9)]}
+    (root / "summary.json").write_text(json.dumps(summary))
+    page = report.write_report(root, scenes=False).read_text()
+    assert (root / "figures" / report.OVERVIEW_PNG).is_file()
+    assert "<h2>Compaction</h2>" in page and report.OVERVIEW_PNG in page
+    _png(root / "figures" / "fit_compaction.png", 70)
+    page = report.write_report(root, scenes=False).read_text()
+    assert report.OVERVIEW_PNG not in page and "fit_compaction.png" in page
 
 
 def test_classify_and_caption() -> None:
