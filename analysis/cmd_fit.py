@@ -167,6 +167,11 @@ def main(args: argparse.Namespace) -> int:
             trap["dsigma_over_sigma0_ci95"] = trap["paper_fit"]["dsigma_over_sigma0_ci95"]
             trap["first_tap"] = model_compare.first_tap_check(contacts,
                                                               trap["dsigma_over_sigma0"])
+            try:
+                trap["model_exponents"] = model_compare.model_exponents(
+                    trap["dsigma_over_sigma0"], clock=args.clock)
+            except (InputError, ConfigError) as exc:
+                trap["model_exponents"] = {"available": False, "message": str(exc)}
             if contacts.force_counts is not None:
                 try:
                     fd = model_compare.force_distributions(

@@ -639,3 +639,40 @@ def force_distributions(c: DEMContacts, x: float, clock: str = TAPS) -> dict:
             out["mean_model"].append(float(np.sum(ctr * mass) / max(mass.sum(), 1e-300)))
             out["mean_dem"].append(float(np.sum(ctr * cnt) / max(n, 1)))
     return out
+
+
+def model_exponents(x: float, tws: ArrayLike = (10, 30, 100, 300, 1000, 3000, 10000),
+                    clock: str = TAPS, n_lags: int = 40) -> dict:
+    """``alpha`` and ``beta`` of the trap model itself, read as the paper reads its speckle.
+
+    In the intermittent-rearrangement picture of DWS each yield decorrelates the light its
+    neighbourhood scatters, so the model's analogue of ``g(t_w, t)`` is the fraction of
+    contacts that have not yielded between ``t_w`` and ``t_w + t``. That curve is fitted by
+    a stretched exponential per ``t_w`` and its ``tau`` by a power law, exactly as the DEM's
+    synthetic speckle is.
+
+    Returns
+    -------
+    dict
+        ``x``, ``clock``, per ``t_w`` the fitted ``tau`` and ``alpha``, the power law's
+        ``beta`` with its 95 % interval and the mean ``alpha``.
+    """
+    tm = _trap_module()
+    tws = np.asarray(tws, float)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", tm.AccuracyWarning)
+        sol = tm.TrapModel(x, 1.0, 1.0).solve(_solver_times(tws, clock), clock=clock)
+        taus, alphas, errs, aerrs = [], [], [], []
+        for tw in tws:
+            t0 = float(_solver_times(np.array([tw]), clock)[0]) if clock != TAPS else tw
+            lags = np.unique(np.round(np.geomspace(1, 100 * max(tw, 1), n_lags)))
+            c = sol.not_yielded(t0, lags)
+            r = fits.fit_stretched_exponential(lags, c)
+            taus.append(r["tau"])
+            alphas.append(r["alpha"])
+            errs.append(r.error("tau"))
+            aerrs.append(r.error("alpha"))
+    pl = fits.fit_power_law(tws, taus)
+    return {"x": x, "clock": clock, "t_w": tws.tolist(), "tau": taus, "alpha": alphas,
+            "beta": pl["beta"], "beta_ci95": list(pl.ci["beta"]),
+            "alpha_mean": float(np.mean(alphas)), "alpha_range": [min(alphas), max(alphas)]}

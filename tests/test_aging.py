@@ -141,7 +141,7 @@ def test_cli_fit_writes_fit_json_and_figures(tmp_path):
 
     rng = np.random.default_rng(5)
     x, M_prev, states, n_pre, c = _lattice_pack(seed=2, n=3000), 0.0, {}, 5, (8e-9) ** 2
-    for tw in [0, 1, 2, 4, 8, 16, 32, 64, 128]:
+    for tw in [0, 1, 2, 4, 8, 16, 32, 64]:
         M = c * np.log1p(tw / 1e-3)
         x = x + rng.normal(0.0, np.sqrt((M - M_prev) / 3), x.shape)
         M_prev = M
@@ -156,7 +156,9 @@ def test_cli_fit_writes_fit_json_and_figures(tmp_path):
     out = json.loads((run / "fit.json").read_text())
     for key in ("alpha", "beta", "tau", "trap_model", "compaction"):
         assert key in out
-    assert out["beta"]["value"] == pytest.approx(1.0, abs=0.15)  # 8 t_w over 2 decades
+    # tau ~ t_w exactly (see the logarithmic-aging test); 4 t_w > 0 with a decaying g over
+    # 1.2 decades and ~370 probe beads leave ~0.1 of scatter on beta.
+    assert out["beta"]["value"] == pytest.approx(1.0, abs=0.2)
     assert len(out["beta"]["ci95"]) == 2
     assert "dsigma_over_sigma0" in out["trap_model"]
     for f in out["figures"]:

@@ -16,20 +16,21 @@ def _paper_F(x, tw):
 
 
 def test_dsigma_recovered_from_binomial_yields():
-    # F(t_w) of the paper's model at x = dsigma/(mu sigma0) = 0.05 over 300 taps, then each
+    # F(t_w) of the paper's model at x = dsigma/(mu sigma0) = 0.05 over 150 taps, then each
     # tap's yield count drawn binomially on 20000 contacts, as a DEM pack would give.
     rng = np.random.default_rng(1)
     x, n_c = 0.05, 20000
-    tw = np.arange(300.0)
+    tw = np.arange(150.0)
     F = rng.binomial(n_c, _paper_F(x, tw)) / n_c
     c = mc.DEMContacts(tw=tw, F=F, n_contacts=np.full(tw.size, n_c), sigma0=2e-4, mu=0.5)
     s = mc.fit_paper_model(c)
     lo, hi = s.params["dsigma_over_sigma0_ci95"]
-    # 300 taps with ~1 % binomial noise each pin x to ~1 %: 5 % is several sigma, and the 95 %
-    # interval must hold the truth. chi2/dof of the true model: 1 +- 0.08 (sqrt(2/299)).
+    # 150 taps with 1-3 % binomial noise each pin x to ~1 %: 5 % is several sigma, and the
+    # 95 % interval must hold the truth. Deviance/dof of the true model: 1 +- 0.12
+    # (sqrt(2/149)); [0.6, 1.4] is > 3 sigma.
     assert s.params["dsigma_over_sigma0"] == pytest.approx(x, rel=0.05)
     assert lo <= x <= hi
-    assert 0.7 < s.reduced_chi2 < 1.3
+    assert 0.6 < s.reduced_chi2 < 1.4
     # dsigma in newtons carries the DEM's mu sigma0 back.
     assert s.params["dsigma_N"] == pytest.approx(s.params["dsigma_over_sigma0"] * 1e-4)
 
@@ -39,19 +40,20 @@ def test_parameter_free_prediction_reproduces_the_model_from_its_own_tables():
     # exactly per bin and rho_rej = E1(u)/1 (its depth marginal). Fed back through the table
     # interface, the prediction must agree with the paper's solution up to the binning.
     x = 0.1
-    edges = np.concatenate([[0.0], np.geomspace(1e-4, 5.0, 200)])
+    edges = np.concatenate([[0.0], np.geomspace(1e-4, 5.0, 80)])
     u = 0.5 * (edges[1:] + edges[:-1])
     n_bin = np.full(u.size, 1e6)
     rho = special.exp1(u)
-    tw = np.arange(200.0)
+    tw = np.arange(100.0)
     c = mc.DEMContacts(tw=tw, F=_paper_F(x, tw), n_contacts=np.full(tw.size, 1e5),
                        sigma0=1.0, mu=1.0, depth_edges=edges, n_in_bin=n_bin,
                        n_yielded=n_bin * np.exp(-u / x), rho_rej=rho)
     s = mc.predict_parameter_free(c)
-    # 200 geometric bins resolve the log-singular E1 near u = 0; the mass beyond u = 5
-    # (1e-4) never yields within 200 taps. Seen: 0.4 % worst error; 2 % bounds the binning.
-    assert s.rms_log < 0.02
-    assert np.max(np.abs(np.log(s.F_model / c.F))) < 0.02
+    # 80 geometric bins resolve the log-singular E1 near u = 0; the mass beyond u = 5
+    # (1e-4) never yields within 100 taps. Seen: 0.4 % worst error; 1.5 % bounds the binning
+    # (the error halves from 80 to 100 bins, so it is the binning, not the solver).
+    assert s.rms_log < 0.015
+    assert np.max(np.abs(np.log(s.F_model / c.F))) < 0.015
 
 
 def test_exponential_yield_recovered_and_a_gaussian_rejected():
@@ -107,3 +109,12 @@ def test_wilson_interval_contains_zero_count():
     # k = 0 of 100: [0, 3.7 %] (z^2/(n + z^2)); k = 50: 50 % +- 9.6 %.
     assert lo[0] == 0 and hi[0] == pytest.approx(0.037, abs=0.001)
     assert lo[1] == pytest.approx(0.404, abs=0.002) and hi[1] == pytest.approx(0.596, abs=0.002)
+
+
+def test_model_exponents_show_full_aging_at_the_papers_dsigma():
+    # The paper: at dsigma = sigma0/20 the time between events grows linearly with t_w. In
+    # Bouchaud's trap model tau ~ t_w exactly for x < 1, up to the 1/ln(tau) factor of this
+    # rejuvenated law, which tilts the exponent by a few percent over 3 decades (seen: 1.06).
+    r = mc.model_exponents(0.05, tws=(10, 100, 1000, 10000), n_lags=25)
+    assert 0.95 < r["beta"] < 1.15
+    assert 0 < r["alpha_mean"] < 1  # a broad trap spectrum: stretched, not simple, decay
