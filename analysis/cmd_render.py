@@ -53,6 +53,7 @@ class RunView:
     _params: dict | None = field(default=None, repr=False)
     _box: sc.Box | None = field(default=None, repr=False)
     _yields: dict[int, Any] = field(default_factory=dict, repr=False)
+    _taps: list[int] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         self.root = Path(self.root)
@@ -76,6 +77,7 @@ class RunView:
         if self._h5 is not None:
             self._h5.close()
             self._h5 = None
+            self._taps = None
 
     def __enter__(self) -> RunView:
         return self
@@ -97,10 +99,10 @@ class RunView:
     # -- states --------------------------------------------------------------------------
     def taps(self) -> list[int]:
         """Tap numbers of the kept rest states, ascending."""
-        states = self.h5.get("states")
-        if states is None:
-            return []
-        return sorted(int(k) for k in states if k.isdigit())
+        if self._taps is None:
+            states = self.h5.get("states")
+            self._taps = [] if states is None else sorted(int(k) for k in states if k.isdigit())
+        return list(self._taps)
 
     def check_tap(self, tap: int) -> int:
         taps = self.taps()
@@ -314,8 +316,9 @@ def _previous(run: RunView, tap: int) -> int:
     taps = run.taps()
     i = taps.index(tap)
     if i == 0:
-        raise InputError("--tap", tap, f"a kept state after the first one ({taps[0]}) for a "
-                                       "displacement; or give --since")
+        raise InputError("--tap", tap, f"a kept state after the first one ({taps[0]}): this "
+                                       "scene compares a state with the one before it "
+                                       "(displacements also take --since)")
     return taps[i - 1]
 
 
