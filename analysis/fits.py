@@ -24,6 +24,9 @@ from numpy.typing import ArrayLike, NDArray
 from taplab.workflow.errors import InputError
 
 CONFIDENCE = 0.95
+#: A stretched-exponential fit measures tau and alpha only with lags inside the decay; below
+#: G_LO the finite probe's sampling noise dominates, above G_HI the decay is not yet seen.
+G_LO, G_HI = 0.05, 0.95
 #: Upper bound of any packing fraction: close-packed crystal, pi / sqrt(18). The paper's packs
 #: crystallise partly, so this, not random close packing, bounds the asymptote.
 PHI_MAX = float(np.pi / np.sqrt(18.0))
@@ -187,8 +190,9 @@ def fit_stretched_exponential(t: ArrayLike, g: ArrayLike, g_err: ArrayLike | Non
     Returns
     -------
     FitResult
-        Parameters ``tau`` [taps] and ``alpha``; ``success`` is False when ``g`` never falls
-        below 0.95 (``tau`` is then only a lower bound) or the fit does not converge.
+        Parameters ``tau`` [taps] and ``alpha``; ``success`` is False when fewer than two lags
+        fall inside the decay (``G_LO < g < G_HI``: ``tau`` is then a bound) or the fit does
+        not converge.
     """
     from scipy.optimize import curve_fit
 
@@ -225,9 +229,18 @@ def fit_stretched_exponential(t: ArrayLike, g: ArrayLike, g_err: ArrayLike | Non
         success, message = False, f"no convergence: {exc}"
     res = _finish("stretched_exponential", ("ln_tau", "alpha"), f_log, t, g, s, popt, pcov,
                   success, message)
-    if g.min() > 0.95:
+    # The fit is a measurement only if the decay is seen: points within (G_LO, G_HI).
+    inside = int(np.sum((g > G_LO) & (g < G_HI)))
+    if g.min() >= G_HI:
         res.success = False
-        res.message = "g stays above 0.95: tau is only a lower bound"
+        res.message = f"g stays above {G_HI}: tau > {t.max():g} is only a lower bound"
+    elif g.max() <= G_LO:
+        res.success = False
+        res.message = f"g is below {G_LO} from the first lag: tau < {t.min():g} (upper bound)"
+    elif inside < 2:
+        res.success = False
+        res.message = (f"only {inside} lag(s) with {G_LO} < g < {G_HI}: tau is bracketed but "
+                       "alpha is not measured")
     # Report tau itself with the delta-method error and the exponentiated interval.
     ln_tau, e = res["ln_tau"], res.error("ln_tau")
     tau = np.exp(ln_tau)

@@ -99,3 +99,9 @@ def test_weighted_mean_uses_scatter_when_larger():
     # Internal error 0.007, external error 0.2 (half the difference): the latter is used.
     assert m["value"] == pytest.approx(0.8)
     assert m["err"] == pytest.approx(0.2, rel=1e-9)
+
+
+def test_stretched_exponential_flags_decay_faster_than_first_lag():
+    t = np.arange(1, 10)
+    r = fits.fit_stretched_exponential(t, fits.stretched_exponential(t, 0.01, 0.8))
+    assert not r.success and "upper bound" in r.message
