@@ -242,7 +242,11 @@ class _Lines:
 
     def __init__(self, path: str):
         self.path = path
-        self.fh = gzip.open(path, "rb") if path.endswith(".gz") else open(path, "rb")
+        if path.endswith(".gz"):
+            # a large buffer in front of gzip: fewer small reads of decompressed data
+            self.fh = io.BufferedReader(gzip.open(path, "rb"), buffer_size=1 << 20)
+        else:
+            self.fh = open(path, "rb")
         self.lineno = 0
 
     def close(self) -> None:
