@@ -10,7 +10,7 @@ writes PNG, GIF/MP4 or VTK files.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -550,15 +550,22 @@ def export_vtk(run: RunView, taps: Sequence[int], outdir: Path) -> list[Path]:
         bname = f"beads_{tap:06d}.vtu"
         written.append(vx.write_beads_vtu(outdir / bname, pos,
                                           run.read(tap, "particles", "radius"), data))
-        fvec = run.read(tap, "pairs", "force_normal").reshape(-1, 3)
-        cdata: dict[str, np.ndarray] = {"force_normal": fvec,
-                                        "force_normal_magnitude": np.linalg.norm(fvec, axis=1)}
-        slid = run.slid(tap, len(id_i))
-        if slid is not None:
-            cdata["slid"] = slid
+        # Pairs then wall contacts, far ends at their nearest periodic image, as drawn.
+        p0, p1, fmag = _contacts(run, tap)
+        n_pairs = len(id_i)
+        fvec = [run.read(tap, "pairs", "force_normal").reshape(-1, 3)]
+        if len(fmag) > n_pairs:
+            fvec.append(run.read(tap, "walls", "force_normal").reshape(-1, 3))
+        cdata: dict[str, np.ndarray] = {
+            "force_normal": np.concatenate(fvec), "force_normal_magnitude": fmag,
+            "wall": np.arange(len(fmag)) >= n_pairs}
+        stored = run.stored_events(tap, n_pairs, len(fmag) - n_pairs)
+        if stored is not None:
+            cdata["slid"] = stored[0]
+            if stored[1] is not None:
+                cdata["created"] = stored[1]
         cname = f"contacts_{tap:06d}.vtp"
-        written.append(vx.write_contacts_vtp(outdir / cname, run.read(tap, "pairs", "pos_i"),
-                                             run.read(tap, "pairs", "pos_j"), cdata))
+        written.append(vx.write_contacts_vtp(outdir / cname, p0, p1, cdata))
         beads.append((float(tap), bname))
         contacts.append((float(tap), cname))
     written.append(vx.write_pvd(outdir / "beads.pvd", beads))
@@ -572,25 +579,25 @@ def render_movie(run: RunView, taps: Sequence[int], opts: RenderOptions, out: Pa
     """Render ``taps`` into one GIF (Pillow) or MP4 (ffmpeg); returns the frame count."""
     taps = list(taps)
     kept = run.taps()
-    needs_previous = opts.scene == "displacement" or (opts.scene == "pile"
-                                                      and opts.field == "displacement")
+    needs_previous = opts.scene in ("displacement", "sliding") or (
+        opts.scene == "pile" and opts.field == "displacement")
     if needs_previous and opts.since is None and taps and taps[0] == kept[0]:
-        taps = taps[1:]  # the first kept state has nothing before it to move from
+        taps = taps[1:]  # the first kept state has nothing before it to compare with
     if not taps:
-        raise InputError("--taps", "", "at least one kept state after the first for a "
-                         "displacement movie")
-    images = []
-    for tap in taps:
-        frame, spec = prepare(run, tap, opts, shown=taps)
-        images.append(sc.render_image(frame, spec, opts.size))
+        raise InputError("--taps", "", f"at least one kept state after the first for a "
+                         f"{opts.scene} movie")
+
+    def frames() -> Iterator[np.ndarray]:
+        for tap in taps:
+            frame, spec = prepare(run, tap, opts, shown=taps)
+            yield sc.render_image(frame, spec, opts.size)
+
     if out.suffix.lower() == ".gif":
-        sc.write_gif(images, out, fps)
-    else:
-        try:
-            sc.write_mp4(images, out, fps)
-        except FileNotFoundError as exc:
-            raise InputError("--movie", str(out), f"a .gif file ({exc})") from None
-    return len(images)
+        return sc.write_gif(frames(), out, fps)
+    try:
+        return sc.write_mp4(frames(), out, fps)
+    except FileNotFoundError as exc:
+        raise InputError("--movie", str(out), f"a .gif file ({exc})") from None
 
 
 # ------------------------------------------------------------------------ command line

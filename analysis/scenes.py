@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import functools
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -654,28 +654,34 @@ def render_image(frame: Frame, spec: SceneSpec,
     return np.asarray(img)
 
 
-def write_gif(images: Sequence[np.ndarray], out: str | os.PathLike[str],
-              fps: float = 5.0) -> None:
+def write_gif(images: Iterable[np.ndarray], out: str | os.PathLike[str],
+              fps: float = 5.0) -> int:
     """Write RGB frames as an animated GIF with Pillow (brought in by matplotlib).
 
-    pyvista's own ``open_gif`` needs imageio, which taplab does not depend on.
+    pyvista's own ``open_gif`` needs imageio, which taplab does not depend on. Frames may
+    come from a generator: each is reduced to a 1-byte palette image as it arrives, so a long
+    movie holds a third of its RGB size in memory. Returns the number of frames.
     """
     from PIL import Image
+    from taplab.workflow import store
 
-    if not images:
+    # One shared palette would flicker less, but a palette per frame keeps the colours of
+    # the scale bar exact on every frame, which is what the fixed scale is for.
+    frames = [Image.fromarray(np.asarray(im, dtype=np.uint8)).convert(
+        "P", palette=Image.Palette.ADAPTIVE, colors=255) for im in images]
+    if not frames:
         raise ValueError("a movie needs at least one frame")
-    frames = [Image.fromarray(np.asarray(im, dtype=np.uint8)) for im in images]
-    # One shared adaptive palette would flicker less, but per-frame palettes keep the colour
-    # bar exact on every frame, which is what the scale is for.
-    frames = [f.convert("P", palette=Image.Palette.ADAPTIVE, colors=255) for f in frames]
-    Path(out).parent.mkdir(parents=True, exist_ok=True)
-    frames[0].save(out, save_all=True, append_images=frames[1:],
-                   duration=round(1000.0 / fps), loop=0, optimize=False)
+    with store.atomic_path(out) as tmp:
+        frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:],
+                       duration=round(1000.0 / fps), loop=0, optimize=False)
+    return len(frames)
 
 
-def write_mp4(images: Sequence[np.ndarray], out: str | os.PathLike[str],
-              fps: float = 5.0) -> None:
-    """Write RGB frames as an H.264 MP4 through matplotlib's ffmpeg writer.
+def write_mp4(images: Iterable[np.ndarray], out: str | os.PathLike[str],
+              fps: float = 5.0) -> int:
+    """Write RGB frames as an H.264 MP4 through matplotlib's ffmpeg writer, one at a time.
+
+    Returns the number of frames.
 
     Raises
     ------
@@ -692,14 +698,27 @@ def write_mp4(images: Sequence[np.ndarray], out: str | os.PathLike[str],
     import matplotlib.pyplot as plt
     from matplotlib.animation import FFMpegWriter
 
-    h, w = images[0].shape[:2]
+    frames = iter(images)
+    first = next(frames, None)
+    if first is None:
+        raise ValueError("a movie needs at least one frame")
+    h, w = first.shape[:2]
     fig = plt.figure(figsize=(w / 100, h / 100), dpi=100)
     ax = fig.add_axes((0, 0, 1, 1))
     ax.set_axis_off()
-    shown = ax.imshow(images[0])
+    shown = ax.imshow(first)
     writer = FFMpegWriter(fps=fps)
+    count = 0
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
     with writer.saving(fig, str(out), dpi=100):
-        for im in images:
+        for im in _chain(first, frames):
             shown.set_data(im)
             writer.grab_frame()
+            count += 1
     plt.close(fig)
+    return count
+
+
+def _chain(first: np.ndarray, rest: Iterator[np.ndarray]) -> Iterator[np.ndarray]:
+    yield first
+    yield from rest

@@ -4,8 +4,10 @@ Per kept state ``TTTTTT``::
 
     beads_TTTTTT.vtu      one vertex per bead (meshio); point data: radius [m], id,
                           velocity [m/s], coordination [1], and any extra per-bead field
-    contacts_TTTTTT.vtp   one line per contact between bead centres (pyvista/VTK writer);
-                          cell data: force_normal_magnitude [N], force_normal [N], slid [1]
+    contacts_TTTTTT.vtp   one line per contact (pyvista/VTK writer): pairs between bead
+                          centres, then wall contacts from the bead centre to the contact
+                          point; cell data: force_normal_magnitude [N], force_normal [N],
+                          wall [1], and slid, created [1] when the contact analysis ran
     cell.vtp              the cell walls as a box surface
     beads.pvd, contacts.pvd   time series over the exported states (tap number as time)
 
@@ -35,6 +37,8 @@ UNITS: dict[str, str] = {
     "force_normal_magnitude": "N",
     "force_normal": "N",
     "slid": "1",
+    "created": "1",
+    "wall": "1",
     "points": "m",
 }
 

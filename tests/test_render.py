@@ -286,15 +286,19 @@ def test_vtk_export_round_trips_through_meshio_and_pyvista(run_dir: Path,
         g = h5["states/000005"]
         pos, rad = g["particles/position"][()], g["particles/radius"][()]
         fn = np.linalg.norm(g["pairs/force_normal"][()], axis=1)
+        fw = np.linalg.norm(g["walls/force_normal"][()], axis=1)
         slid = g.file["analysis/yields/000005/slid"][()]
     beads = meshio.read(tmp_path / "beads_000005.vtu")
     # Binary float64 in VTK XML: the values come back bit for bit.
     np.testing.assert_array_equal(beads.points, pos)
     np.testing.assert_array_equal(beads.point_data["radius"], rad)
     contacts = pv.read(tmp_path / "contacts_000005.vtp")
-    assert contacts.n_cells == len(fn)
-    np.testing.assert_array_equal(contacts.cell_data["force_normal_magnitude"], fn)
-    np.testing.assert_array_equal(contacts.cell_data["slid"].astype(bool), slid)
+    assert contacts.n_cells == len(fn) + len(fw)  # pairs, then wall contacts
+    np.testing.assert_array_equal(contacts.cell_data["force_normal_magnitude"],
+                                  np.concatenate([fn, fw]))
+    np.testing.assert_array_equal(contacts.cell_data["wall"].astype(bool),
+                                  np.arange(len(fn) + len(fw)) >= len(fn))
+    np.testing.assert_array_equal(contacts.cell_data["slid"][:len(fn)].astype(bool), slid)
     series = pv.get_reader(tmp_path / "beads.pvd")
     assert list(series.time_values) == [0.0, 5.0]
     assert json.loads((tmp_path / "units.json").read_text())["force_normal_magnitude"] == "N"
