@@ -25,7 +25,6 @@ fills ``sliding_fraction`` of every tap in ``RUN/summary.json`` (and ``phi_surfa
 
 from __future__ import annotations
 
-import argparse
 import os
 from pathlib import Path
 
@@ -45,8 +44,7 @@ def register(subparsers) -> None:
             "(their sum over the contacts before it is the yield fraction F, written as "
             "sliding_fraction in summary.json); per tap amplitude the measured omega_y(depth) "
             "and the distribution of renewed contacts P_rej. Results go to run.h5 under "
-            "/analysis and figures to RUN/figures."),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+            "/analysis and figures to RUN/figures."))
     p.add_argument("run", metavar="RUN", help="run directory (holds params.json and run.h5)")
     p.add_argument("--slip-tolerance", type=float, default=None,
                    help="slip above which a contact slid, in units of its spring length at the "
@@ -55,7 +53,7 @@ def register(subparsers) -> None:
                    help="a contact is at the Coulomb limit when k_t |history| / (mu F_n) >= 1 - "
                         "this (default 1e-3)")
     p.add_argument("--depth-bins", type=int, default=12,
-                   help="number of trap-depth bins (equal counts) for omega_y")
+                   help="number of trap-depth bins (equal counts) for omega_y (default 12)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--ignore-lock", action="store_true",
                    help="analyse even if RUN/lock says another process works on the run")

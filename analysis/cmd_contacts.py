@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import os
 
 from taplab.workflow.errors import InputError
@@ -28,19 +27,18 @@ def register(subparsers) -> None:
             "Coulomb limit (decided from the tangential spring k_t |history| <= mu F_n, not "
             "from the raw force ratio, which the tangential dashpot inflates) and the decay "
             "rate of the exponential tail of P(f_n/<f_n>). The material flags are needed "
-            "because a dump does not carry them. Files may be gzipped (.gz)."),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+            "because a dump does not carry them. Files may be gzipped (.gz)."))
     p.add_argument("files", nargs="+", metavar="FILE", help="dump local files (plain or .gz)")
     p.add_argument("--columns", default="pos,id,force,force_normal,force_tangential,history,delta",
                    help="keywords of the compute that wrote the files, comma separated, in any "
                         "order (LIGGGHTS writes them in its own fixed order); must include "
-                        "force_normal, history and delta")
+                        "force_normal, history and delta (default: %(default)s)")
     p.add_argument("--history-size", type=int, default=3,
                    help="values per contact of the history keyword: 3 for tangential history; "
                         "more with rolling friction or cohesion models; 0 infers it from the "
-                        "column count (which then checks nothing else)")
+                        "column count (which then checks nothing else); default 3")
     p.add_argument("--kind", choices=("pair", "wall"), default="pair",
-                   help="pair/gran/local or wall/gran/local dump")
+                   help="pair/gran/local or wall/gran/local dump (default pair)")
     p.add_argument("--friction", type=float, required=True,
                    help="Coulomb friction coefficient mu of the contacts (> 0)")
     p.add_argument("--youngs-modulus", type=float, required=True,
