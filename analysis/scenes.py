@@ -404,7 +404,7 @@ def _add_key(plotter: Any, entries: list[tuple[str, str]]) -> None:
     w, h = plotter.window_size
     size = 10 if w >= 400 else 6
     for k, (label, colour) in enumerate(reversed(entries)):
-        plotter.add_text(label, position=(0.62 * w, 0.02 * h + k * 2.4 * size * h / 600),
+        plotter.add_text(label, position=(0.62 * w, 0.02 * h + k * 3.0 * size),
                          font_size=size, color=colour)
 
 
