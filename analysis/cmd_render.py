@@ -648,7 +648,9 @@ def register(subparsers: Any) -> None:
                    help="kept state to render (tap number; default: the last kept state)")
     p.add_argument("--scene", choices=sc.SCENES, default="pile",
                    help="pile: beads coloured by --field; forces: force-network tubes; "
-                        "sliding: contacts that slid in that tap (needs `taplab analyze`); "
+                        "sliding: contacts that slid or formed in that tap (from "
+                        "`taplab analyze`, else detected here against the previous kept "
+                        "state); "
                         "displacement: arrows since the previous kept state (default: pile)")
     p.add_argument("--field", choices=tuple(sc.BEAD_FIELDS), default="coordination",
                    help="bead colour of the pile scene (default: coordination)")
