@@ -115,12 +115,18 @@ def main() -> int:
             root = Path(tmp) / f"run{target}"
             n = write_synthetic_run(root, target)
             with cr.RunView(root) as run:
-                cr.colour_ranges(run, "force")  # the run-wide scale is cached once per run
+                # The run-wide scales are computed once per run, then read from their cache.
+                t0 = time.perf_counter()
+                cr.colour_ranges(run, "force")
                 cr.colour_ranges(run, "displacement")
+                scan = (time.perf_counter() - t0) / len(run.taps())
+                print(f"{n:>7d} run-wide scales: {scan:.3f} s per kept state, once per run",
+                      flush=True)
                 for scene, beads in CASES:
                     best = min((time_frame(run, scene, beads, (args.size, args.size))
                                 for _ in range(args.repeat)), key=lambda r: r["frame_s"])
-                    rows.append({"n_beads": n, "scene": scene, "beads": beads, **best})
+                    rows.append({"n_beads": n, "scene": scene, "beads": beads,
+                                 "scale_scan_s_per_state": scan, **best})
                     r = rows[-1]
                     print(f"{n:>7d} {scene:>12s} {beads:>8s}  read {r['read_s']:6.3f} s  "
                           f"draw {r['draw_s']:6.3f} s  render {r['render_s']:6.3f} s  "
