@@ -216,19 +216,33 @@ def analyze_run(root: str | os.PathLike[str], slip_tolerance: float | None = Non
         for key in keys:
             grp = h5["states"][key]
             tap = int(grp.attrs.get("tap", int(key)))
-            try:
-                state = Y.from_h5(grp, period)
-            except DataError as exc:
-                raise DataError(f"{layout.h5}: snapshot /states/{key}: {exc}") from None
-            rec = _state_record(C, material, state, tap, ctol, window)
+            if "pairs" not in grp:
+                # a state kept without its contacts breaks the chain of yields
+                if prev is not None:
+                    prev.pop("state", None)
+                prev = prev_tap = None
+                continue
+            part = grp.get("particles")
+            if part is None or not {"id", "position", "radius"} <= set(part):
+                rec = _contacts_only_record(C, material, grp, tap, ctol, period)
+                state = None
+            else:
+                try:
+                    state = Y.from_h5(grp, period)
+                except DataError as exc:
+                    raise DataError(f"{layout.h5}: snapshot /states/{key}: {exc}") from None
+                rec = _state_record(C, material, state, tap, ctol, window)
             per_state.append(rec)
-            if prev is not None and tap == prev_tap + 1:
+            if (prev is not None and state is not None and prev.get("state") is not None
+                    and tap == prev_tap + 1):
                 ev = Y.detect_yields(prev["state"], state, material, tolerance=stol)
                 per_tap.append(_tap_record(ev, prev, rec, tap, amp_of.get(tap),
                                            stage_of.get(tap)))
             if prev is not None:
                 prev.pop("state", None)  # positions are only needed by the next tap
             prev, prev_tap = rec, tap
+    if not per_state:
+        raise DataError(f"{layout.h5}: no kept state holds pair contacts")
     sigma0 = float(np.mean([r["mean_fn"] for r in per_state if np.isfinite(r["mean_fn"])]))
     amps = _per_amplitude(Y, per_tap, depth_bins, material.friction)
     probe = _probe(per_tap, amps)
@@ -259,6 +273,23 @@ def _state_record(C, material, state, tap: int, ctol: float, window) -> dict:
         phi_b = phi_bulk(state.position, state.radius, window)
     return {"tap": tap, "forces": forces, "stats": stats, "mean_fn": stats.mean_fn,
             "phi_surface": phi_s, "phi_bulk": phi_b, "state": state,
+            "at_limit": forces.at_limit(ctol)}
+
+
+def _contacts_only_record(C, material, grp, tap: int, ctol: float, period) -> dict:
+    """Statistics of a state kept with contacts but without particles (R* from geometry)."""
+    import numpy as np
+
+    pairs = {k: np.asarray(v[()]) for k, v in grp["pairs"].items()}
+    walls = ({k: np.asarray(v[()]) for k, v in grp["walls"].items()} if "walls" in grp
+             else None)
+    if walls is not None and not len(walls.get("id_particle", ())):
+        walls = None
+    forces = C.contact_forces(material, pairs, walls, period=period)
+    stats = C.rest_state_stats(forces, (pairs["id_i"], pairs["id_j"]),
+                               None if walls is None else walls["id_particle"], None, ctol)
+    return {"tap": tap, "forces": forces, "stats": stats, "mean_fn": stats.mean_fn,
+            "phi_surface": float("nan"), "phi_bulk": float("nan"), "state": None,
             "at_limit": forces.at_limit(ctol)}
 
 

@@ -98,14 +98,15 @@ class Material:
 def pair_effective_radius(pairs: Mapping[str, np.ndarray],
                           radius_of: Mapping[int, float] | None = None,
                           radii: tuple[np.ndarray, np.ndarray] | None = None,
-                          box: np.ndarray | None = None) -> np.ndarray:
+                          box: np.ndarray | None = None,
+                          period: np.ndarray | None = None) -> np.ndarray:
     """R* = r_i r_j / (r_i + r_j) of every pair contact, m.
 
     Radii come from ``radii`` (arrays aligned with the pairs), else from ``radius_of`` (id ->
     radius), else from the contact geometry: r_i + r_j = |x_j - x_i| + delta, and R* is taken
     as (r_i + r_j)/4, exact for equal radii and low by (r_i - r_j)^2 / (r_i + r_j)^2 otherwise
-    (0.2 % for 45 +- 2 um beads). Contacts across a periodic boundary need ``box`` (3, 2) for
-    the minimum image of their branch vector.
+    (0.2 % for 45 +- 2 um beads). Contacts across a periodic boundary need ``period`` (3,)
+    (``inf`` on open axes) or ``box`` (3, 2) for the minimum image of their branch vector.
     """
     if radii is not None:
         ri, rj = (np.asarray(r, float) for r in radii)
@@ -115,9 +116,12 @@ def pair_effective_radius(pairs: Mapping[str, np.ndarray],
         rj = np.array([radius_of[int(k)] for k in pairs["id_j"]], float)
         return ri * rj / (ri + rj)
     d = np.asarray(pairs["pos_j"], float) - np.asarray(pairs["pos_i"], float)
-    if box is not None:
-        length = np.diff(np.asarray(box, float), axis=1)[:, 0]
-        d = d - length * np.rint(d / length)
+    if period is None and box is not None:
+        period = np.diff(np.asarray(box, float), axis=1)[:, 0]
+    if period is not None:
+        length = np.asarray(period, float)
+        ok = np.isfinite(length) & (length > 0)
+        d[:, ok] -= length[ok] * np.rint(d[:, ok] / length[ok])
     return (np.linalg.norm(d, axis=1) + np.asarray(pairs["overlap"], float)) / 4.0
 
 
@@ -175,7 +179,8 @@ def contact_forces(material: Material, pairs: Mapping[str, np.ndarray] | None = 
                    radius_of: Mapping[int, float] | None = None,
                    pair_radii: tuple[np.ndarray, np.ndarray] | None = None,
                    wall_radii: np.ndarray | None = None,
-                   box: np.ndarray | None = None) -> ContactForces:
+                   box: np.ndarray | None = None,
+                   period: np.ndarray | None = None) -> ContactForces:
     """Model variables of every contact of a rest state.
 
     Parameters
@@ -190,12 +195,12 @@ def contact_forces(material: Material, pairs: Mapping[str, np.ndarray] | None = 
         Particle id -> radius (m), if known.
     pair_radii, wall_radii
         Radii aligned with the contacts, if known (take precedence over ``radius_of``).
-    box
-        (3, 2) box bounds, for periodic pair contacts when no radii are known.
+    box, period
+        (3, 2) box bounds or (3,) periods, for periodic pair contacts when no radii are known.
     """
     parts = []
     if pairs is not None and len(pairs["overlap"]):
-        r_eff = pair_effective_radius(pairs, radius_of, pair_radii, box)
+        r_eff = pair_effective_radius(pairs, radius_of, pair_radii, box, period)
         parts.append(_forces(material, pairs, r_eff, False))
     if walls is not None and len(walls["overlap"]):
         if wall_radii is not None:

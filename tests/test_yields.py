@@ -231,3 +231,21 @@ def test_deck_reproduces_the_detector_cases(tmp_path):
     # one rank, same deck, same build: LIGGGHTS is deterministic, the golden files repeat
     gold = load_state(0)
     assert np.array_equal(gold.position, st[0].position)
+
+
+def test_analyze_states_kept_without_particles_or_contacts(tmp_path):
+    import h5py
+    from taplab.workflow.cli import main
+
+    run = build_run(tmp_path / "run")
+    with h5py.File(run / "run.h5", "r+") as h5:
+        del h5["states/000002/particles"]  # contacts only: statistics, but no yields
+        del h5["states/000000/pairs"]  # particles only: nothing to analyse
+    assert main(["analyze", str(run), "--no-figures"]) == 0
+    summary = json.loads((run / "summary.json").read_text())
+    assert [t["sliding_fraction"] for t in summary["taps"]] == [None, None, None]
+    with h5py.File(run / "run.h5", "r") as h5:
+        assert h5["analysis/states/tap"][()].tolist() == [1, 2, 3]
+        # R* from the geometry agrees with the exact one to 0.1 % in k_t (test_contacts)
+        z = h5["analysis/states/coordination"][()]
+        assert np.all(np.isfinite(z))
