@@ -400,9 +400,11 @@ def test_reference_image(render_ok: None) -> None:
     ref = np.asarray(Image.open(REF_PNG).convert("RGB"), dtype=float)
     assert img.shape == ref.shape
     diff = np.abs(img - ref).max(axis=2)
-    # Same Mesa build: bit-identical. Another GPU or Mesa moves anti-aliased rims and text by
-    # a pixel (measured ~1 % of pixels); a regression (colour map, camera, walls, colour bar)
-    # changes well over 10 % of them.
+    # Same Mesa build: bit-identical. Measured regressions against this reference: a 2 degree
+    # camera turn moves 3.4 % of the pixels by > 40 levels (mean 4.2), dropping the two side
+    # walls gives a mean of 4.6, a colour scale twice as wide 14 % (mean 13.7), imposters in
+    # place of glyphs 12 % (13.2). Another Mesa build or a GPU is expected to move only
+    # anti-aliased rims and text, below these (not measured: one machine here).
     assert (diff > 40).mean() < 0.03
     assert diff.mean() < 4.0
 
