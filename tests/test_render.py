@@ -370,7 +370,9 @@ def test_imposters_and_glyphs_cover_the_same_pixels(run_dir: Path, render_ok: No
         img = sc.render_image(frame, spec, (200, 200))
         masks.append(np.asarray(img, float).mean(axis=2) < 200)
     # Both draw spheres of the true radius: silhouettes agree except along the rim, where
-    # the 12-sided glyph polygon and the exact imposter differ by about a pixel.
+    # the 12-sided glyph polygon and the exact imposter differ by about a pixel (measured
+    # 0.24 % of the frame, beads covering 45 %). An imposter of the diameter, not the
+    # radius, would cover 4 x the area: far beyond 3 %.
     assert (masks[0] != masks[1]).mean() < 0.03
 
 
