@@ -27,6 +27,13 @@ linearised rotations and the 12 digits of the dump), so the default 1e-2 leaves 
 ~250 while still counting a slide that moves the tangential force by 1 % of its bound.
 Positions must be written with >= 11 significant digits for this (LIGGGHTS' default ``%g``
 gives 6, i.e. 0.1 nm on a 1 mm box: the size of the whole spring of a 45 um bead).
+
+Validity: the rotations are linearised. A finite rotation theta moves a contact point by an
+extra ~ r theta^2 / 4 in the tangent plane, which the fit cannot represent; contacts where
+that exceeds the slip threshold are counted in ``n_uncertain`` (their verdict may be a false
+slide). For 45 um beads at E = 1e8 Pa the threshold is ~1e-12 m, so the classification is
+clean while beads turn by less than ~4e-4 rad (rolling by < ~10 nm) between the two states,
+as in gentle taps; after a strong tap the slid count is an upper bound.
 """
 
 from __future__ import annotations
@@ -179,6 +186,8 @@ class YieldEvents:
     slip: np.ndarray
     tolerance: float
     n_fit_iterations: int
+    n_uncertain: int = 0
+    max_rotation: float = 0.0
 
     @property
     def yielded_before(self) -> np.ndarray:
@@ -206,6 +215,8 @@ class YieldEvents:
             "slid_walls": int(self.slid_before[self.n_pairs_before:].sum()),
             "yield_fraction": self.yield_fraction,
             "slip_tolerance": self.tolerance,
+            "n_uncertain": self.n_uncertain,
+            "max_rotation_rad": self.max_rotation,
             "max_slip_kept": float(np.nanmax(np.where(self.slid_before | self.lost, np.nan,
                                                       self.slip), initial=0.0)),
         }
@@ -353,9 +364,21 @@ def detect_yields(before: ContactState, after: ContactState, material: Material,
             # Cauchy weights: a slid contact barely pulls on the rotations of its beads, yet a
             # bead whose every contact slid keeps a defined rotation (a hard cut would zero it)
             weight = 1.0 / (1.0 + (slip / tolerance) ** 2)
+        # second order of a finite rotation, r theta^2 / 4 along the tangent plane, that the
+        # linear fit cannot represent: beyond the slip threshold the verdict is uncertain
+        rot = np.linalg.norm(theta.reshape(n_part, 3), axis=1)
+        r_all = before.radius
+        parts_of = [(pi, pj), (pw, pw)]
+        worst = np.concatenate([np.maximum(r_all[a_] * rot[a_] ** 2, r_all[b_] * rot[b_] ** 2)
+                                for a_, b_ in parts_of]) / 4.0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            uncertain = worst / scale >= tolerance
+        max_rotation = float(rot.max()) if len(rot) else 0.0
     else:
         slip = np.zeros(0)
         done = 0
+        uncertain = np.zeros(0, bool)
+        max_rotation = 0.0
     slid_flag = slip >= tolerance
 
     # --- assemble per state
@@ -374,7 +397,7 @@ def detect_yields(before: ContactState, after: ContactState, material: Material,
         n_before=nb_tot, n_after=na_tot, n_pairs_before=npb, n_pairs_after=npa,
         lost=np.concatenate([lost_p, lost_w]), created=np.concatenate([created_p, created_w]),
         slid_before=slid_before, slid=slid_after, slip=slip_before, tolerance=tolerance,
-        n_fit_iterations=done)
+        n_fit_iterations=done, n_uncertain=int(uncertain.sum()), max_rotation=max_rotation)
 
 
 def _spring_range(material: Material, cols, rows, r1, r2) -> np.ndarray:

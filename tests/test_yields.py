@@ -98,6 +98,8 @@ def test_elastic_load_unload_slides_nothing(states):
     # the spring change is explained by the fitted motion to < 1e-4 of its elastic range
     # (seen 3.2e-5: linearised rotations and 12-digit dumps); the slide threshold is 1e-2
     assert s["max_slip_kept"] < 1e-4
+    # beads turned by ~6e-6 rad: far inside the linear range of the rotation fit
+    assert s["n_uncertain"] == 0 and s["max_rotation_rad"] < 1e-4
     # the overdamped pack still creeps: one grazing contact (F_n = 0.002 <F_n>) may form
     assert ev.yield_fraction < 0.005
 
@@ -115,6 +117,8 @@ def test_strong_tap_slides_many(states):
     assert ev.yield_fraction > 0.5
     assert ev.slid_before.sum() > 300 and ev.lost.sum() > 10 and ev.created.sum() > 10
     assert ev.slid.sum() == ev.slid_before.sum()  # the same contacts, seen from either state
+    # beads turned by up to ~0.1 rad: some verdicts rest on a linearisation past its range
+    assert 0 < ev.n_uncertain < ev.slid_before.sum()
 
 
 def test_identical_states_and_swapped_order(states):
