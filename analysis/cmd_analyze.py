@@ -476,6 +476,7 @@ def _write_summary(layout, per_state, per_tap, amps, sigma0) -> dict:
         row["sliding_fraction"] = None if rec is None else rec["F"]
         if rec is not None:
             row["n_contacts_before"] = rec["summary"]["n_before"]
+            row["yield_uncertain"] = rec["summary"]["n_uncertain"]
         st = by_state.get(int(idx))
         if st is not None:
             for k in ("phi_surface", "phi_bulk"):

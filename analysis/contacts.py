@@ -22,8 +22,9 @@ The tangential force that LIGGGHTS reports is the spring plus the tangential das
 part is only added on steps that do not slide. On a lightly loaded contact the dashpot part of a
 slowly creeping bead can exceed ``mu F_n`` by orders of magnitude, so ``|F_t| / (mu F_n)``
 ranks contacts by velocity noise, not by how close they are to sliding. The elastic ratio
-``k_t |history| / (mu F_n)`` is exactly 1 on a contact that slid on the last step and below 1 on
-every other one, which is the quantity the trap model's ``sigma_t / sigma_n`` stands for.
+``k_t |history| / (mu F_n)`` is 1 on a contact that slid on its last step (to within the normal
+dashpot's share of F_n, < 1e-3 at rest) and below 1 on every other one, which is the quantity
+the trap model's ``sigma_t / sigma_n`` stands for.
 
 Model variables
 ---------------
