@@ -659,13 +659,17 @@ def register(subparsers: Any) -> None:
     p.add_argument("--movie", type=Path, default=None, metavar="FILE.gif",
                    help="write a movie over --taps instead of one PNG (.gif with Pillow; "
                         ".mp4 needs ffmpeg on the PATH)")
-    p.add_argument("--taps", default="all", metavar="A:B[:K]",
-                   help="kept states of the movie or VTK export, inclusive, every K-th "
-                        "(default: all)")
+    p.add_argument("--taps", default=None, metavar="A:B[:K]",
+                   help="kept states of the movie or of the VTK export, inclusive, every "
+                        "K-th, or 'all' (movie default: all; VTK default: --tap)")
     p.add_argument("--fps", type=float, default=5.0, help="movie frames per second (default 5)")
     p.add_argument("--vtk", type=Path, default=None, metavar="DIR",
-                   help="also write .vtu beads, .vtp contacts and .pvd series that ParaView "
-                        "opens, for --tap (or --taps with --movie) into DIR")
+                   help="also write .vtu beads, .vtp contacts (pairs and wall contacts), the "
+                        "cell walls and .pvd time series that ParaView opens into DIR, for "
+                        "--taps (default: --tap)")
+    p.add_argument("--vtk-only", action="store_true",
+                   help="with --vtk: write the VTK files only, render nothing (no OpenGL "
+                        "needed)")
     p.add_argument("--clip", default="y", choices=("x", "y", "z", "none"),
                    help="axis of the clip plane that opens the pack (default: y, the thin "
                         "direction of the cell); none to show everything")
@@ -705,25 +709,29 @@ def run_command(args: argparse.Namespace) -> int:
     opts.validate()
     if args.fps <= 0:
         raise InputError("--fps", args.fps, "> 0")
+    if args.vtk_only and args.vtk is None:
+        raise InputError("--vtk-only", True, "together with --vtk DIR")
     if args.movie is not None and args.movie.suffix.lower() not in (".gif", ".mp4"):
         raise InputError("--movie", str(args.movie), "a file name ending in .gif or .mp4")
     with RunView(args.run) as run:
         kept = run.taps()
         if not kept:
             raise DataError(f"{run.layout.h5}: no kept state under /states")
+        tap = run.check_tap(args.tap if args.tap is not None else kept[-1])
         try:
-            if args.movie is not None:
-                taps = _tap_range(args.taps, kept)
-                n = render_movie(run, taps, opts, args.movie, args.fps)
-                print(f"wrote {args.movie} ({n} frames, taps up to {taps[-1]})")
+            if args.vtk_only:
+                pass
+            elif args.movie is not None:
+                shown = _tap_range(args.taps or "all", kept)
+                n = render_movie(run, shown, opts, args.movie, args.fps)
+                print(f"wrote {args.movie} ({n} frames, taps up to {shown[-1]})")
             else:
-                tap = run.check_tap(args.tap if args.tap is not None else kept[-1])
-                taps = [tap]
                 out = args.out or default_png(run, tap, opts)
                 stats = render_tap(run, tap, opts, out)
                 drawn = ", ".join(f"{k} {int(v)}" for k, v in stats.items())
                 print(f"wrote {out} ({drawn})")
             if args.vtk is not None:
+                taps = _tap_range(args.taps, kept) if args.taps else [tap]
                 files = export_vtk(run, taps, args.vtk)
                 print(f"wrote {len(files)} VTK files into {args.vtk}")
         except sc.RenderUnavailable as exc:

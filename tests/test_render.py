@@ -318,12 +318,18 @@ def _not_blank(img: np.ndarray) -> None:
 @pytest.mark.render
 @pytest.mark.parametrize("scene", sc.SCENES)
 def test_every_scene_renders_a_non_blank_image(run_dir: Path, render_ok: None,
-                                               scene: str) -> None:
+                                               scene: str, tmp_path: Path) -> None:
+    from PIL import Image
+
     with cr.RunView(run_dir) as run:
         frame, spec = cr.prepare(run, 5, cr.RenderOptions(scene, size=(240, 240)))
-    img = sc.render_image(frame, spec, (240, 240))
+    stats = sc.render_png(frame, spec, tmp_path / "f.png", (240, 240))
+    img = np.asarray(Image.open(tmp_path / "f.png").convert("RGB"))
     assert img.shape == (240, 240, 3)
     _not_blank(img)
+    # The default clip at mid-thickness keeps 2 of the 4 bead layers along y, before any
+    # glyph is built: exactly half of the 192 beads.
+    assert stats["beads"] == 96
 
 
 @pytest.mark.render
@@ -427,6 +433,13 @@ def test_cli_writes_png_movie_and_vtk(run_dir: Path, render_ok: None, tmp_path: 
         # Kept states 1, 2, 5: the first state (0) has no previous one to move from.
         assert im.n_frames == 3
     assert (tmp_path / "vtk" / "beads_000005.vtu").is_file()
+    # VTK files alone, for a range of states, without rendering anything.
+    assert main(["render", str(run_dir), "--vtk", str(tmp_path / "v2"), "--vtk-only",
+                 "--taps", "1:2"]) == 0
+    assert sorted(p.name for p in (tmp_path / "v2").glob("beads_*.vtu")) == [
+        "beads_000001.vtu", "beads_000002.vtu"]
+    assert not list(tmp_path.glob("v2/*.png"))
+    assert main(["render", str(run_dir), "--vtk-only"]) == 2
 
 
 # ------------------------------------------------------------------------- a real run
