@@ -403,7 +403,10 @@ def _write_h5(layout, per_state, per_tap, amps, probe, sigma0, material, ctol, s
                 g.attrs["amplitude_m"] = np.nan if rec["amplitude"] is None else rec["amplitude"]
             y = an.require_group("yields")
             store.put(y, "tap", [r["tap"] for r in per_tap], "1")
-            store.put(y, "yield_fraction", [r["F"] for r in per_tap], "1")
+            store.put(y, "yield_fraction", [r["F"] for r in per_tap], "1",
+                      "(lost + created + slid) / contacts before the tap")
+            store.put(y, "yielded_fraction", [r["summary"]["yielded_fraction"] for r in per_tap],
+                      "1", "(lost + slid) / contacts before the tap")
             for name in ("lost", "created", "slid", "n_before"):
                 store.put(y, name, [r["summary"][name] for r in per_tap], "1")
             for i, (amp, row) in enumerate(amps.items()):
@@ -477,6 +480,7 @@ def _write_summary(layout, per_state, per_tap, amps, sigma0) -> dict:
         if rec is not None:
             row["n_contacts_before"] = rec["summary"]["n_before"]
             row["yield_uncertain"] = rec["summary"]["n_uncertain"]
+            row["yielded_fraction"] = rec["summary"]["yielded_fraction"]
         st = by_state.get(int(idx))
         if st is not None:
             for k in ("phi_surface", "phi_bulk"):

@@ -206,6 +206,17 @@ class YieldEvents:
             return float("nan")
         return float(self.lost.sum() + self.created.sum() + self.slid_before.sum()) / self.n_before
 
+    @property
+    def yielded_fraction(self) -> float:
+        """(lost + slid) / contacts before: the fraction of the old contacts that yielded.
+
+        This is the model's F = int P omega_y (each old contact counted once); the yield
+        fraction above also counts the contacts a tap created, and can exceed 1.
+        """
+        if self.n_before == 0:
+            return float("nan")
+        return float(self.yielded_before.sum()) / self.n_before
+
     def summary(self) -> dict[str, float]:
         return {
             "n_before": self.n_before, "n_after": self.n_after,
@@ -214,6 +225,7 @@ class YieldEvents:
             "slid_pairs": int(self.slid_before[:self.n_pairs_before].sum()),
             "slid_walls": int(self.slid_before[self.n_pairs_before:].sum()),
             "yield_fraction": self.yield_fraction,
+            "yielded_fraction": self.yielded_fraction,
             "slip_tolerance": self.tolerance,
             "n_uncertain": self.n_uncertain,
             "max_rotation_rad": self.max_rotation,

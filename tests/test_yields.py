@@ -117,6 +117,7 @@ def test_strong_tap_slides_many(states):
     assert ev.yield_fraction > 0.5
     assert ev.slid_before.sum() > 300 and ev.lost.sum() > 10 and ev.created.sum() > 10
     assert ev.slid.sum() == ev.slid_before.sum()  # the same contacts, seen from either state
+    assert ev.yielded_fraction <= 1.0 < ev.yield_fraction  # created contacts count in F only
     # beads turned by up to ~0.1 rad: some verdicts rest on a linearisation past its range
     assert 0 < ev.n_uncertain < ev.slid_before.sum()
 
