@@ -115,16 +115,20 @@ def main(args: argparse.Namespace) -> int:
         "n_rest_states": res.n_states,
         "phi_s": _phi_s(taps, res.stage),
     }
-    out["alpha"] = res.alpha or {"value": None, "message": "no stretched exponential fitted"}
-    if res.power_law is not None:
-        pl = res.power_law
-        out["beta"] = {"value": pl["beta"], "err": pl.error("beta"), "ci95": list(pl.ci["beta"]),
-                       "ln_A": pl["ln_A"], "reduced_chi2": pl.reduced_chi2, "n": pl.n}
-    else:
-        out["beta"] = {"value": None, "message": "power law not fitted (see messages)"}
-    out["tau"] = res.tau_table()
-    out["tau"]["unsuccessful"] = {str(tw): r.message for tw, r in sorted(res.per_tw.items())
-                                  if not r.success}
+    out.update(_aging_block(res))
+    hertz = None
+    if res.displacement_scale == 1.0 and scale != "hertz":
+        # The raw DEM and its Hertz-rescaled reading side by side (the softened modulus makes
+        # every displacement (E_real/E)^(2/3) too large, see dws.hertz_displacement_scale).
+        try:
+            hertz = aging.analyse(lay.h5, optics, probe, stage=res.stage,
+                                  period_x=args.period_x, method=args.method,
+                                  periodic_y=args.periodic_y, displacement_scale="hertz")
+        except InputError as exc:
+            out["hertz_rescaled"] = {"available": False, "message": str(exc)}
+        else:
+            out["hertz_rescaled"] = {"displacement_scale": hertz.displacement_scale,
+                                     **_aging_block(hertz)}
 
     comp, n, phi, col = _compaction(taps, res.stage)
     out["compaction"] = comp
@@ -193,6 +197,10 @@ def main(args: argparse.Namespace) -> int:
         lay.figures.mkdir(parents=True, exist_ok=True)
         figures.append(fit_figures.correlation_functions(res, lay.figures / "fit_g_tw.png"))
         curves = [_curve(out, f"this run, $\\phi_s$ = {_fmt(out['phi_s'])}")]
+        if hertz is not None:
+            figures.append(fit_figures.correlation_functions(
+                hertz, lay.figures / "fit_g_tw_hertz.png"))
+            curves.append(_curve(out["hertz_rescaled"], "this run, Hertz-rescaled"))
         for other in args.compare:
             try:
                 o = store.read_json(Path(other) / "fit.json")
@@ -221,6 +229,23 @@ def main(args: argparse.Namespace) -> int:
     for msg in messages:
         print(f"  note: {msg}")
     return 0
+
+
+def _aging_block(res) -> dict:
+    """alpha, beta and tau(t_w) of one aging analysis, JSON-ready."""
+    out: dict = {"alpha": res.alpha or {"value": None,
+                                        "message": "no stretched exponential fitted"}}
+    if res.power_law is not None:
+        pl = res.power_law
+        out["beta"] = {"value": pl["beta"], "err": pl.error("beta"), "ci95": list(pl.ci["beta"]),
+                       "ln_A": pl["ln_A"], "reduced_chi2": pl.reduced_chi2, "n": pl.n}
+    else:
+        out["beta"] = {"value": None, "message": "; ".join(res.messages[-1:]) or
+                       "power law not fitted"}
+    out["tau"] = res.tau_table()
+    out["tau"]["unsuccessful"] = {str(tw): r.message for tw, r in sorted(res.per_tw.items())
+                                  if not r.success}
+    return out
 
 
 def _fmt(v) -> str:

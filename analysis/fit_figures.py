@@ -98,8 +98,8 @@ def tau_vs_tw(curves: Sequence[dict], path: Path) -> Path:
             ax.plot(xx, np.exp(c["ln_A"]) * xx ** c["beta"], "-", color=line[0].get_color(),
                     lw=1, label=fr"$\tau \propto t_w^{{{c['beta']:.2f}}}$")
     if all_tw:
-        # The paper's law and the model's, pinned to the first curve's geometric mean.
-        c0 = curves[0]
+        # The paper's law and the model's, pinned to the first measured curve's geometric mean.
+        c0 = next(c for c in curves if np.any(np.asarray(c["t_w"], float) > 0))
         tw = np.asarray(c0["t_w"], float)
         tau = np.asarray(c0["tau"], float)
         m = tw > 0
