@@ -27,8 +27,8 @@ def register(subparsers) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("run", type=Path, help="run directory (holds run.h5)")
     p.add_argument("--stage", default=None,
-                   help="name of the probing stage whose taps count as t_w "
-                        "(default: the stage of the last kept rest state)")
+                   help="name of the probing stage whose taps count as t_w; None picks the "
+                        "stage of weakest tap amplitude that has kept rest states")
     p.add_argument("--wavelength", type=float, default=HENE_WAVELENGTH,
                    help="laser wavelength in vacuum [m] (He-Ne)")
     p.add_argument("--refractive-index", type=float, default=WATER_INDEX,
@@ -45,10 +45,11 @@ def register(subparsers) -> None:
     p.add_argument("--wall-margin", type=float, default=2.0,
                    help="distance kept from non-periodic side walls [bead diameters]")
     p.add_argument("--period-x", type=float, default=None,
-                   help="lateral box length along x [m] (default: read from run.h5)")
+                   help="lateral box length along x [m]; None reads it from run.h5 or the "
+                        "run parameters")
     p.add_argument("--periodic-y", action="store_true", default=None,
-                   help="treat y as periodic too (no side-wall margin in y); default from "
-                        "the walls recorded in the run parameters")
+                   help="treat y as periodic too (no side-wall margin in y); None takes it "
+                        "from the walls recorded in the run parameters")
     p.add_argument("--method", choices=("gaussian", "sinc"), default="gaussian",
                    help="displacements to X: k0^2 <dr^2> (gaussian) or the per-particle "
                         "isotropic phase factor (sinc, robust to a few large movers)")
@@ -130,7 +131,7 @@ def main(args: argparse.Namespace) -> int:
             out["hertz_rescaled"] = {"displacement_scale": hertz.displacement_scale,
                                      **_aging_block(hertz)}
 
-    comp, n, phi, col = _compaction(taps, res.stage)
+    comp, curve = _compaction(taps, res.stage, "this run")
     out["compaction"] = comp
 
     trap: dict = {}
@@ -209,16 +210,25 @@ def main(args: argparse.Namespace) -> int:
                                  ) from None
             curves.append(_curve(o, f"{Path(other).name}, $\\phi_s$ = {_fmt(o.get('phi_s'))}"))
         figures.append(fit_figures.tau_vs_tw(curves, lay.figures / "fit_tau_tw.png"))
-        if n is not None:
-            figures.append(fit_figures.compaction(
-                n, phi, comp.pop("_results", {}),
-                lay.figures / "fit_compaction.png", label=f"DEM ({col})"))
+        comp_curves = [curve] if curve else []
+        for other in args.compare:
+            try:
+                with h5py.File(Path(other) / "run.h5", "r") as h5o:
+                    t_o = aging.read_taps(h5o)
+            except OSError:
+                continue
+            st_o = _probing_stage_of(t_o)
+            c_o = _compaction(t_o, st_o, f"{Path(other).name}")[1]
+            if c_o:
+                comp_curves.append(c_o)
+        if comp_curves:
+            figures.append(fit_figures.compaction(comp_curves,
+                                                  lay.figures / "fit_compaction.png"))
         if contacts is not None:
             figures.append(fit_figures.model_comparison(
                 contacts, scores,
                 lay.figures / "fit_trap_model.png", exp_fit=exp_fit,
                 force_models=force_models))
-    comp.pop("_results", None)
     out["figures"] = [str(p.relative_to(lay.root)) for p in figures]
     store.write_json_atomic(lay.root / "fit.json", out)
     _write_h5(lay.h5, res)
@@ -274,19 +284,35 @@ def _phi_s(taps: dict, stage: str) -> float | None:
     return v if np.isfinite(v) else None
 
 
-def _compaction(taps: dict, stage: str):
-    """Fit the compaction laws to phi(n) of the taps before the probing stage (or all)."""
+def _probing_stage_of(taps: dict) -> str | None:
+    """Weakest-amplitude stage of a tap table (for runs drawn with --compare)."""
+    import numpy as np
+
+    if "stage" not in taps or "amplitude_m" not in taps or not len(taps["stage"]):
+        return None
+    names = np.asarray(taps["stage"]).astype(str)
+    amp = np.asarray(taps["amplitude_m"], float)
+    return str(names[int(np.nanargmin(amp))])
+
+
+def _compaction(taps: dict, stage: str | None, label: str):
+    """Fit the compaction laws to phi(n) of the taps before the probing stage (or all).
+
+    Returns the JSON block and the figure's curve (``None`` without a phi column).
+    """
     import numpy as np
     from taplab.analysis import fits
     from taplab.workflow.errors import InputError
 
     col = "phi_bulk" if "phi_bulk" in taps else "phi_surface" if "phi_surface" in taps else None
     if col is None:
-        return {"available": False, "message": "no phi column in /taps"}, None, None, None
+        return {"available": False, "message": "no phi column in /taps"}, None
     phi = np.asarray(taps[col], dtype=float)
     n_all = np.arange(1, len(phi) + 1, dtype=float)
-    pre = np.asarray(taps.get("stage", np.array([stage] * len(phi)))) != stage
+    names = np.asarray(taps.get("stage", np.array([stage] * len(phi)))).astype(str)
+    pre = names != stage
     use = pre if pre.sum() >= fits.MIN_COMPACTION_POINTS else np.ones(len(phi), bool)
+    use &= np.isfinite(phi)
     out: dict = {"column": col, "taps": "before the probing stage" if use is pre else "all",
                  "n_taps": int(use.sum())}
     results = {}
@@ -298,8 +324,11 @@ def _compaction(taps: dict, stage: str):
             continue
         results[key] = r
         out[key] = r.as_dict()
-    out["_results"] = results
-    return out, n_all[use], phi[use], col
+    first_probe = np.nonzero(~pre)[0]
+    curve = {"n": n_all, "phi": phi, "label": f"{label} ({col})", "fits": results,
+             "n_fit": n_all[use], "n_probe": float(n_all[first_probe[0]])
+             if first_probe.size else None}
+    return out, curve
 
 
 def _write_h5(path: Path, res) -> None:

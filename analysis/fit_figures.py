@@ -115,22 +115,36 @@ def tau_vs_tw(curves: Sequence[dict], path: Path) -> Path:
     return _save(fig, path)
 
 
-def compaction(n: np.ndarray, phi: np.ndarray, fits_: dict, path: Path, label: str = "DEM"
-               ) -> Path:
-    """Fig. 1: ``phi(n)`` with the inverse-logarithmic and stretched-exponential fits."""
+def compaction(curves: Sequence[dict], path: Path) -> Path:
+    """Fig. 1: ``phi(n)`` of one or several runs with the two compaction laws.
+
+    Parameters
+    ----------
+    curves
+        One dict per run: ``n`` and ``phi`` of every tap, ``label``, optional ``n_probe``
+        (first tap of the probing stage, marked on the curve) and ``fits`` (``{"knight":
+        FitResult, "stretched": FitResult}``, drawn over the taps they were fitted on,
+        ``n_fit``).
+    """
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    ax.plot(n, phi, "o", ms=3, label=label)
-    nn = np.logspace(0, np.log10(max(n.max(), 2)), 200)
-    for name, style in (("knight", "-"), ("stretched", "--")):
-        r = fits_.get(name)
-        if r is None or not r.success:
-            continue
-        ax.plot(nn, r.predict(nn), style,
-                label=f"{name}: $\\phi_f$ = {r['phi_f']:.4f}, "
-                      f"$\\chi^2_\\nu$ = {r.reduced_chi2:.2g}")
+    for i, c in enumerate(curves):
+        n, phi = np.asarray(c["n"], float), np.asarray(c["phi"], float)
+        line = ax.plot(n, phi, "os^vd"[i % 5], ms=3, mfc="none", label=c["label"])[0]
+        col = line.get_color()
+        if c.get("n_probe") is not None:
+            ax.axvline(c["n_probe"], color=col, lw=0.6, ls=":")
+        nf = np.asarray(c.get("n_fit", n), float)
+        nn = np.logspace(np.log10(max(nf.min(), 1)), np.log10(max(nf.max(), 2)), 200)
+        for name, style in (("knight", "-"), ("stretched", "--")):
+            r = c.get("fits", {}).get(name)
+            if r is None or not r.success:
+                continue
+            ax.plot(nn, r.predict(nn), style, color=col, lw=1,
+                    label=f"{name}: $\\phi_f$ = {r['phi_f']:.4f}, "
+                          f"$\\chi^2_\\nu$ = {r.reduced_chi2:.2g}")
     ax.set_xscale("log")
-    ax.set_xlabel("taps $n$")
+    ax.set_xlabel("taps $n$ (dotted: first gentle tap)")
     ax.set_ylabel(r"packing fraction $\phi$ [1]")
     ax.legend(fontsize=7)
     return _save(fig, path)
