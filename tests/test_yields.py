@@ -254,3 +254,26 @@ def test_analyze_states_kept_without_particles_or_contacts(tmp_path):
         # R* from the geometry agrees with the exact one to 0.1 % in k_t (test_contacts)
         z = h5["analysis/states/coordination"][()]
         assert np.all(np.isfinite(z))
+
+
+@pytest.mark.liggghts
+def test_yield_fraction_grows_with_tap_amplitude(tmp_path):
+    """Taps of 1e-11, 1e-10, 1e-9 m on one pack (sweep.in, ~25 s): F grows with amplitude."""
+    if shutil.which("liggghts") is None:
+        pytest.skip("liggghts not installed")
+    shutil.copy(DATA / "floor.stl", tmp_path / "floor.stl")
+    r = subprocess.run(["liggghts", "-in", str(DATA / "sweep.in"), "-var", "out", str(tmp_path),
+                        "-var", "stl", str(tmp_path / "floor.stl"), "-log",
+                        str(tmp_path / "log.lammps"), "-screen", "/dev/null"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, (tmp_path / "log.lammps").read_text()[-2000:]
+    st = [load_state(k, tmp_path) for k in range(4)]
+    ev = [detect_yields(st[k], st[k + 1], MATERIAL) for k in range(3)]
+    yielded = np.array([e.yielded_fraction for e in ev])
+    # seen: 0.002, 0.38, 0.83 - a tap of 1e-11 m (a tenth of the springs' elastic range
+    # mu F_n / k_t ~ 1e-10 m) slides almost nothing, 1e-9 m slides most
+    assert yielded[0] < 0.01
+    assert 0.05 < yielded[1] < yielded[2]
+    assert yielded[2] > 0.6
+    # a contact that yielded cannot be counted twice: at most all of them
+    assert np.all(yielded <= 1.0)
