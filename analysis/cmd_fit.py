@@ -157,9 +157,7 @@ def main(args: argparse.Namespace) -> int:
             ("omega_exponential", lambda: model_compare.check_exponential_yield(contacts)),
             ("tangential_uniform", lambda: model_compare.check_uniform_tangential(
                 contacts.rej_ratio if contacts.rej_ratio is not None else [])),
-            ("tau_tracks_inverse_F", lambda: model_compare.check_tau_tracks_inverse_F(
-                out["tau"]["t_w"], out["tau"]["tau"], out["tau"]["tau_err"], contacts.tw,
-                contacts.F)),
+            ("tau_tracks_inverse_F", lambda: _tau_vs_F(out, contacts)),
         ):
             try:
                 hyp[key] = fn()
@@ -239,6 +237,20 @@ def main(args: argparse.Namespace) -> int:
     for msg in messages:
         print(f"  note: {msg}")
     return 0
+
+
+def _tau_vs_F(out: dict, contacts) -> dict:
+    """tau against 1/F, on the raw analysis or, if its tau is not measured, the rescaled one."""
+    from taplab.analysis import model_compare
+
+    for key, block in (("raw", out), ("hertz_rescaled", out.get("hertz_rescaled", {}))):
+        tab = block.get("tau", {})
+        if sum(1 for t in tab.get("t_w", []) if t > 0) >= 3:
+            r = model_compare.check_tau_tracks_inverse_F(tab["t_w"], tab["tau"],
+                                                          tab["tau_err"], contacts.tw,
+                                                          contacts.F)
+            return {"tau_from": key, **r}
+    return model_compare.check_tau_tracks_inverse_F([], [], [], contacts.tw, contacts.F)
 
 
 def _aging_block(res) -> dict:
