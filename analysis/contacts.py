@@ -191,7 +191,9 @@ def contact_forces(material: Material, pairs: Mapping[str, np.ndarray] | None = 
     pairs, walls
         Columns of pair and wall contacts as read by :mod:`taplab.analysis.dumps` (need
         ``force_normal``, ``force_tangential``, ``history``, ``overlap``; pairs also
-        ``pos_i, pos_j`` when no radii are given).
+        ``pos_i, pos_j`` when no radii are given). The first three history values are taken
+        as the tangential spring, which is all of it for ``tangential history``; with other
+        history-carrying models check that their values come after it.
     radius_of
         Particle id -> radius (m), if known.
     pair_radii, wall_radii
@@ -305,6 +307,7 @@ class Histogram:
 
     @property
     def centres(self) -> np.ndarray:
+        """Bin centres."""
         return 0.5 * (self.edges[1:] + self.edges[:-1])
 
 

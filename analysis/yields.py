@@ -218,6 +218,7 @@ class YieldEvents:
         return float(self.yielded_before.sum()) / self.n_before
 
     def summary(self) -> dict[str, float]:
+        """Counts, fractions and fit diagnostics as plain numbers (for JSON and HDF5 attrs)."""
         return {
             "n_before": self.n_before, "n_after": self.n_after,
             "lost": int(self.lost.sum()), "created": int(self.created.sum()),
