@@ -12,6 +12,7 @@ Run:  .venv/bin/python benchmarks/bench_dumps.py [--snapshots 20] [--rows 6000] 
    Each is timed best of ``--repeat``; throughput is file MB / s.
 2. Unless ``--no-liggghts``: the golden deck tests/data/pack/pack.in is run (one rank) and the
    time to read every dump it wrote is compared with its simulation time.
+3. The contact statistics and the yield detection are timed on the golden rest states.
 
 Prints a table and writes benchmarks/out/bench_dumps.png and bench_dumps.json.
 """
@@ -116,6 +117,32 @@ def read_pandas_skiprows(path: Path) -> int:
     return total
 
 
+def analysis_cost(repeat: int) -> dict:
+    """Seconds per rest state (statistics) and per tap (yield detection) on the golden pack."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from taplab.analysis.contacts import contact_forces, rest_state_stats
+    from taplab.analysis.yields import detect_yields
+    from test_yields import MATERIAL, load_state
+
+    states = [load_state(k) for k in range(4)]
+    t_stats, t_yield = [], []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        for st in states:
+            f = contact_forces(MATERIAL, st.pairs, st.walls,
+                               radius_of=dict(zip(st.particle_id.tolist(), st.radius.tolist(),
+                                                  strict=True)))
+            rest_state_stats(f, (st.pairs["id_i"], st.pairs["id_j"]),
+                             st.walls["id_particle"], st.particle_id)
+        t_stats.append((time.perf_counter() - t) / len(states))
+        t = time.perf_counter()
+        for a, b in ((0, 1), (1, 2), (2, 3)):
+            detect_yields(states[a], states[b], MATERIAL)
+        t_yield.append((time.perf_counter() - t) / 3)
+    return {"stats_s_per_state": min(t_stats), "yields_s_per_tap": min(t_yield),
+            "particles": len(states[0].particle_id), "contacts": states[0].n_pairs}
+
+
 def best(fn, path: Path, repeat: int) -> tuple[float, int]:
     times, n = [], 0
     for _ in range(repeat):
@@ -194,6 +221,10 @@ def main(argv=None) -> int:
         print(f"golden deck: simulation {cost['simulation_s']:.1f} s, reading its "
               f"{cost['files']} dumps ({cost['mb']:.2f} MB) {cost['parse_s']:.3f} s = "
               f"{100 * cost['fraction']:.2f} % of the simulation time")
+    ana = analysis_cost(args.repeat)
+    print(f"analysis of the golden pack ({ana['particles']} beads, {ana['contacts']} pair "
+          f"contacts): statistics {1e3 * ana['stats_s_per_state']:.1f} ms per rest state, "
+          f"yield detection {1e3 * ana['yields_s_per_tap']:.1f} ms per tap")
     # a 3000-bead run (docs: 4.8 s per 1e4 steps on one rank, 1.5 MB per pair snapshot):
     # one kept rest state per tap of >= 1e4 steps
     rate = next(r["mb_per_s"] for r in results if r["reader"].startswith("taplab")
@@ -202,8 +233,9 @@ def main(argv=None) -> int:
     print(f"3000 beads, one 1.5 MB pair snapshot per 1e4-step tap (4.8 s): parse "
           f"{1.5 / rate:.3f} s = {100 * est:.2f} % of the simulation time")
     with open(OUT / "bench_dumps.json", "w") as fh:
-        json.dump({"results": results, "liggghts": cost, "mb": mb, "snapshots": args.snapshots,
-                   "rows": args.rows, "estimate_fraction_3000_beads": est}, fh, indent=2)
+        json.dump({"results": results, "liggghts": cost, "analysis": ana, "mb": mb,
+                   "snapshots": args.snapshots, "rows": args.rows,
+                   "estimate_fraction_3000_beads": est}, fh, indent=2)
     _plot(results)
     return 0
 
