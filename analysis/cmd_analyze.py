@@ -544,7 +544,8 @@ def _figures(layout, per_state, per_tap, amps, material) -> None:
     if per_tap:
         fig.yield_fraction(d / "contacts_yield_fraction.png", [r["tap"] for r in per_tap],
                            [r["F"] for r in per_tap],
-                           np.array([str(r["stage"]) for r in per_tap]))
+                           np.array([str(r["stage"]) for r in per_tap]),
+                           [r["summary"]["yielded_fraction"] for r in per_tap])
         fig.omega_y(d / "contacts_omega_y.png",
                     [(f"A = {a} m" if a is not None else "taps", v["omega"])
                      for a, v in amps.items()])

@@ -144,8 +144,11 @@ def omega_y(path: str | Path, results: Sequence[tuple[str, object]]) -> Path:
 
 
 def yield_fraction(path: str | Path, tap: np.ndarray, fraction: np.ndarray,
-                   stage: np.ndarray | None = None) -> Path:
-    """F per tap on log-log axes (the paper's aging: F decays as the inverse of tau)."""
+                   stage: np.ndarray | None = None, yielded: np.ndarray | None = None) -> Path:
+    """F per tap on log-log axes (the paper's aging: F decays as the inverse of tau).
+
+    ``yielded`` (lost + slid, without the created contacts) is drawn dashed if given.
+    """
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4.2))
     tap = np.asarray(tap, float)
@@ -154,7 +157,13 @@ def yield_fraction(path: str | Path, tap: np.ndarray, fraction: np.ndarray,
     for s in stages:
         sel = np.ones(len(tap), bool) if s is None else np.asarray(stage) == s
         ok = sel & np.isfinite(fraction) & (fraction > 0)
-        ax.plot(tap[ok], fraction[ok], "o-", ms=3, label=str(s) if s is not None else None)
+        line = ax.plot(tap[ok], fraction[ok], "o-", ms=3,
+                       label=str(s) if s is not None else None)
+        if yielded is not None:
+            y = np.asarray(yielded, float)
+            okk = sel & np.isfinite(y) & (y > 0)
+            ax.plot(tap[okk], y[okk], "s--", ms=2, lw=0.8, color=line[0].get_color(),
+                    label="_yielded")
         zero = sel & (fraction == 0)
         if zero.any():
             ax.plot(tap[zero], np.full(zero.sum(), ax.get_ylim()[0]), "v", ms=4)
@@ -162,7 +171,8 @@ def yield_fraction(path: str | Path, tap: np.ndarray, fraction: np.ndarray,
     ax.set_yscale("log")
     ax.set_xlabel("tap [1]")
     ax.set_ylabel(r"yield fraction $F$ per tap [1]")
-    ax.set_title("lost + created + slid contacts per contact")
+    ax.set_title("(lost + created + slid) / contacts; dashed: (lost + slid) / contacts",
+                 fontsize=9)
     if stage is not None:
         ax.legend(fontsize=8)
     fig.tight_layout()
