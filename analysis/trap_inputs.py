@@ -205,9 +205,12 @@ def table_measures(depth: np.ndarray, omega: np.ndarray, rho_rej: np.ndarray,
     mp = mass(rho_rej, "rho_rej")
     om_p, mp, fp = _split_frozen(om, mp, horizon)
     mp, fp = _normalised(mp, fp, "rho_rej")
+    # long tables: Gauss rules per unit of -ln(omega) keep the matrix small
+    om_p, mp = _reduce(om_p, mp, nodes, 1.0)
     om_0 = mm = None
     f0 = 0.0
     if rho0 is not None:
         om_0, mm, f0 = _split_frozen(om, mass(rho0, "rho0"), horizon)
         mm, f0 = _normalised(mm, f0, "rho0")
+        om_0, mm = _reduce(om_0, mm, nodes, 1.0)
     return Measures(om_p, mp, fp, om_0, mm, f0, horizon)

@@ -144,12 +144,13 @@ def check_times(times: ArrayLike, clock: str, name: str = "times") -> np.ndarray
     if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
         raise InputError(name, times, "a non-empty list of finite numbers")
     if np.any(t < 0):
-        raise InputError(name, t[t < 0][0], "times >= 0")
+        raise InputError(name, float(t[t < 0][0]), "times >= 0")
     if np.any(np.diff(t) < 0):
         raise InputError(name, times.tolist() if hasattr(times, "tolist") else times,
                          "times in increasing order")
     if clock == "taps" and np.any(t != np.round(t)):
-        raise InputError(name, t[t != np.round(t)][0], "whole numbers of taps (clock=taps)")
+        raise InputError(name, float(t[t != np.round(t)][0]),
+                         "whole numbers of taps (clock=taps)")
     return t
 
 
@@ -516,7 +517,7 @@ class TrapSolution:
             horizon = 10.0 ** math.ceil(math.log10(100.0 * max(tw, 1.0)))
             while True:
                 pop = self._population(self._st(horizon), tw)
-                grid = np.logspace(-3, math.log10(horizon), 8 * (3 + int(math.log10(horizon))))
+                grid = np.logspace(-9, math.log10(horizon), 8 * (9 + int(math.log10(horizon))))
                 c = self._surviving(pop, grid, self.clock)
                 below = np.nonzero(c <= level)[0]
                 if below.size or horizon >= 1e15:
