@@ -64,7 +64,7 @@ def model_curve(x: float, t: np.ndarray, clock: str, t0: float = 1.0) -> np.ndar
     tm = np.asarray(t, float) / t0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", trap_model.AccuracyWarning)
-        state = model._state(max(1.0, float(tm.max())), 1)
+        state = model._state(max(1.0, float(tm.max())), 0)
         return trap_model._yield(state, tm, clock) / t0
 
 

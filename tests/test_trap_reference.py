@@ -1,0 +1,88 @@
+"""The spectral solver against a brute-force grid and a Monte Carlo of independent contacts."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from taplab.analysis import trap_reference
+from taplab.analysis.trap_model import TrapModel
+from taplab.workflow.errors import InputError
+
+X = 0.05  # the paper's Fig. 4 value
+
+
+def test_spectral_equals_the_grid_map_on_the_same_cells():
+    # Same cells, same omega, same P_rej masses: the per-tap map stepped 100 times and the
+    # spectral solution (40 000 cells reduced by Gauss rules in ln omega) solve the same
+    # linear problem; only round-off separates them (measured 1e-12).
+    cells = trap_reference.grid_cells(X, n_sigma_n=100, n_q=100)
+    t = np.arange(0, 101, 10)
+    brute = trap_reference.brute_force(cells, t, "taps")
+    model = TrapModel.from_points(cells.area, cells.omega, cells.p_mass / cells.area)
+    assert model.solve(t, "taps").F == pytest.approx(brute, rel=1e-9)
+
+
+def test_grid_converges_to_the_depth_solution_at_second_order():
+    # Midpoint cells: error ~ h^2, so halving h must divide it by ~4 (at least 3).
+    t = np.arange(0, 51, 5)
+    exact = TrapModel(X).solve(t, "taps").F
+    errs = []
+    for n in (50, 100):
+        cells = trap_reference.grid_cells(X, n_sigma_n=n, n_q=2 * n)
+        errs.append(np.abs(trap_reference.brute_force(cells, t, "taps") / exact - 1).max())
+    assert errs[1] < errs[0] / 3
+    assert errs[1] < 0.05
+
+
+def test_explicit_euler_converges_at_first_order():
+    # Continuous clock on fixed cells: Euler's error ~ dt; halving dt halves it (within
+    # 20 %, the O(dt^2) remainder at dt = 0.5).
+    cells = trap_reference.grid_cells(X, n_sigma_n=40, n_q=80)
+    exact = TrapModel.from_points(cells.area, cells.omega, cells.p_mass / cells.area)
+    t = np.array([1.0, 5.0, 20.0])
+    ref = exact.solve(t).F
+    e1 = np.abs(trap_reference.brute_force(cells, t, "continuous", dt=0.5) / ref - 1).max()
+    e2 = np.abs(trap_reference.brute_force(cells, t, "continuous", dt=0.25) / ref - 1).max()
+    assert e1 / e2 == pytest.approx(2.0, rel=0.2)
+
+
+def test_euler_step_beyond_one_is_refused():
+    cells = trap_reference.grid_cells(X, n_sigma_n=4, n_q=4)
+    with pytest.raises(InputError, match="dt"):
+        trap_reference.brute_force(cells, [2.0], "continuous", dt=2.0)
+
+
+def test_monte_carlo_taps():
+    # 1e5 independent contacts: the yield count of a tap is a sum of independent Bernoulli
+    # draws, variance <= N F (1 - F). 4.5 sigma over 150 taps: false alarm below 1e-3.
+    n, taps = 100_000, 150
+    mc = trap_reference.monte_carlo_taps(X, taps, n, seed=1)
+    F = TrapModel(X).solve(np.arange(taps), "taps").F
+    z = (mc - F) / np.sqrt(F * (1 - F) / n)
+    assert np.abs(z).max() < 4.5
+    # and the scatter is the expected one: mean z^2 within 4 sigma of 1 (sd sqrt(2/150))
+    assert np.mean(z**2) == pytest.approx(1.0, abs=4 * np.sqrt(2 / taps))
+
+
+def test_monte_carlo_not_yielded():
+    # Fraction with no yield during taps t_w+1..t_w+k: binomial, 4.5 sigma.
+    n, tw, t = 100_000, 20, 80
+    mc = trap_reference.monte_carlo_not_yielded(X, tw, t, n, seed=2)
+    c = TrapModel(X).solve([tw], "taps").not_yielded(tw, np.arange(t + 1))
+    sd = np.sqrt(np.maximum(c * (1 - c), 1e-12) / n)
+    assert np.abs((mc - c) / sd).max() < 4.5
+
+
+def test_monte_carlo_continuous_time():
+    # Exact exponential waiting times; yields per contact per bin against the integral of
+    # F over the bin (20-point Gauss). The batch standard error is itself uncertain by
+    # ~16 % (20 batches), so 4.5 of them over 8 bins.
+    edges = np.array([0, 0.5, 1, 2, 5, 10, 20, 50, 100.0])
+    mean, err = trap_reference.monte_carlo_continuous(X, edges, 200_000, seed=3)
+    sol = TrapModel(X).solve([0, 100])
+    g, w = np.polynomial.legendre.leggauss(20)
+    expect = np.array([(b - a) / 2 * w @ sol.F_at(a + (b - a) * (g + 1) / 2)
+                       for a, b in itertools.pairwise(edges)])
+    assert np.abs((mean - expect) / err).max() < 4.5
