@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import warnings
 
 import numpy as np
@@ -108,16 +109,14 @@ def test_accuracy_1e6_from_1_to_1e6(x, clock):
 
 
 def test_error_falls_with_nodes():
-    # Gauss panels converge geometrically: each +2 nodes per panel must gain at least 3x
-    # (measured ~10x) until round-off.
+    # Gauss panels converge geometrically: each +2 nodes per panel gains ~100x (measured
+    # 1.2e-4, 1.1e-6, 6.5e-9, 4.8e-11 for 4..10 nodes); require 10x per step.
     x, t = 0.05, T_DECADES
-    ref = _reference(x, t, "continuous")
-    errs = []
-    for n in (4, 6, 8):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", AccuracyWarning)
-            errs.append(np.abs(TrapModel(x, nodes=n).solve(t).F / ref - 1).max())
-    assert errs[0] > 3 * errs[1] > 9 * errs[2]
+    ref = _reference(x, t, "continuous", nodes=24, panel=0.7)
+    errs = [np.abs(_reference(x, t, "continuous", nodes=n, panel=2.0) / ref - 1).max()
+            for n in (4, 6, 8, 10)]
+    assert all(a > 10 * b for a, b in itertools.pairwise(errs))
+    assert errs[2] < 1e-7  # the default (8 nodes, panel 2) meets the 1e-6 target
 
 
 def test_coarse_quadrature_warns_but_stays_sane():
