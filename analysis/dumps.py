@@ -30,6 +30,7 @@ import io
 import itertools
 import os
 import warnings
+import zlib
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 
@@ -252,16 +253,30 @@ class _Lines:
     def close(self) -> None:
         self.fh.close()
 
+    #: snapshot being read, for error messages (set by the readers)
+    snapshot = 0
+
     def readline(self) -> str:
-        line = self.fh.readline()
+        try:
+            line = self.fh.readline()
+        except (EOFError, OSError, zlib.error) as exc:
+            raise self._broken(exc, 1) from None
         if line:
             self.lineno += 1
         return line.decode("ascii", errors="replace")
 
     def readlines(self, n: int) -> list[bytes]:
-        lines = list(itertools.islice(self.fh, n))
+        lines: list[bytes] = []
+        try:
+            lines.extend(itertools.islice(self.fh, n))
+        except (EOFError, OSError, zlib.error) as exc:
+            raise self._broken(exc, 1) from None
         self.lineno += len(lines)
         return lines
+
+    def _broken(self, exc: BaseException, ahead: int) -> DataError:
+        return _fail(self.path, self.snapshot, self.lineno + ahead,
+                     f"unreadable data, the compressed file is corrupt or truncated ({exc})")
 
 
 def _fail(path: str, index: int, line: int, what: str) -> DataError:
@@ -424,6 +439,7 @@ def iter_local(path: str | os.PathLike[str], keywords: Iterable[str] = PAIR_KEYW
     n_cols_seen = None
     try:
         for index in itertools.count():
+            src.snapshot = index
             line = src.readline()
             while line and not line.strip():
                 line = src.readline()
@@ -488,6 +504,7 @@ def iter_custom(path: str | os.PathLike[str]) -> Iterator[Snapshot]:
     src = _Lines(path)
     try:
         for index in itertools.count():
+            src.snapshot = index
             line = src.readline()
             while line and not line.strip():
                 line = src.readline()

@@ -124,6 +124,14 @@ def test_truncated_file_names_snapshot_and_line(tmp_path):
     assert "truncated" in msg
 
 
+def test_truncated_gzip_is_a_data_error(tmp_path):
+    raw = gzip.compress(PAIRS.read_bytes() * 3)
+    bad = tmp_path / "cut.dump.gz"
+    bad.write_bytes(raw[: len(raw) * 2 // 3])  # the compressed stream ends mid-snapshot
+    with pytest.raises(DataError, match=r"cut.dump.gz: snapshot \d, line \d+"):
+        list(iter_local(bad))
+
+
 def test_wrong_column_count_names_line(tmp_path):
     lines = _lines()
     lines[40] = " ".join(lines[40].split()[:-1]) + "\n"  # drop one value of file line 41
