@@ -243,11 +243,9 @@ class _Lines:
 
     def __init__(self, path: str):
         self.path = path
-        if path.endswith(".gz"):
-            # a large buffer in front of gzip: fewer small reads of decompressed data
-            self.fh = io.BufferedReader(gzip.open(path, "rb"), buffer_size=1 << 20)
-        else:
-            self.fh = open(path, "rb")
+        # gzip's own small buffer (rather than a large one in front of it) makes a truncated
+        # stream fail near the line where it ends, which the error message reports
+        self.fh = gzip.open(path, "rb") if path.endswith(".gz") else open(path, "rb")
         self.lineno = 0
 
     def close(self) -> None:
