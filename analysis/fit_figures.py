@@ -228,8 +228,13 @@ def _force_panel(plt, ax, contacts, force_models):
     e = contacts.force_edges / contacts.sigma0
     ctr = 0.5 * (e[1:] + e[:-1])
     w = np.diff(e)
-    cols = plt.cm.viridis(np.linspace(0, 0.85, len(contacts.force_tw)))
-    for tw, cnt, col in zip(contacts.force_tw, contacts.force_counts, cols, strict=True):
+    # At most five waiting times, log-spaced, as in the paper's Fig. 4.
+    tws = np.asarray(contacts.force_tw, float)
+    want = np.unique(np.geomspace(max(tws.min(), 1), max(tws.max(), 1), 5).round())
+    pick = sorted({int(np.argmin(np.abs(tws - w))) for w in want} | {int(np.argmin(tws))})
+    cols = plt.cm.viridis(np.linspace(0, 0.85, len(pick)))
+    for i, col in zip(pick, cols, strict=True):
+        tw, cnt = tws[i], contacts.force_counts[i]
         tot = cnt.sum()
         if tot <= 0:
             continue

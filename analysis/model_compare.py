@@ -34,6 +34,8 @@ from taplab.workflow.errors import ConfigError, InputError
 
 CONTINUOUS = "continuous"
 TAPS = "taps"
+#: tau ~ 1/F is testable only if F changes by at least this factor (ln 2) across the t_w.
+MIN_LN_F_RANGE = float(np.log(2.0))
 
 
 def wilson_interval(k: ArrayLike, n: ArrayLike, z: float = 1.959964) -> tuple[NDArray, NDArray]:
@@ -119,6 +121,12 @@ class DEMContacts:
             if v is None or v.shape != (nb,):
                 raise InputError(f"contacts.{name}.shape", None if v is None else v.shape,
                                  f"({nb},) = one value per depth bin")
+        # Contacts at the Coulomb limit are detected within a mobilisation tolerance of 1e-3
+        # (taplab.analysis.contacts), so depths, and the first edge, reach -1e-3 mu sigma0:
+        # that is the limit itself, u = 0.
+        if -1e-3 * self.mu * self.sigma0 <= self.depth_edges[0] < 0:
+            self.depth_edges = self.depth_edges.copy()
+            self.depth_edges[0] = 0.0
         if np.any(np.diff(self.depth_edges) <= 0) or self.depth_edges[0] < 0:
             raise InputError("contacts.depth_edges", self.depth_edges[:4].tolist(),
                              "increasing and >= 0")
@@ -143,7 +151,7 @@ class DEMContacts:
     def F_err(self) -> NDArray[np.float64]:
         """Binomial standard error of ``F``; one pseudo-count keeps ``F = 0`` taps weighted."""
         n = np.maximum(self.n_contacts, 1)
-        p = (self.F * n + 0.5) / (n + 1)
+        p = (np.clip(self.F, 0.0, 1.0) * n + 0.5) / (n + 1)
         return np.sqrt(p * (1 - p) / n)
 
 
@@ -270,7 +278,8 @@ def check_tau_tracks_inverse_F(tw: ArrayLike, tau: ArrayLike, tau_err: ArrayLike
     """Does ``tau(t_w)`` scale as ``1 / F(t_w)``, as the paper argues from DWS?
 
     Fits ``tau = C F^-gamma`` with ``F`` smoothed over a log-window around each ``t_w``;
-    ``holds`` when the 95 % interval of ``gamma`` contains 1.
+    ``holds`` when the 95 % interval of ``gamma`` contains 1, ``None`` when ``F`` changes by
+    less than a factor 2 over the ``t_w`` (then the test has no lever arm).
     """
     tw = np.asarray(tw, float)
     Fs = smoothed_F(F_tw, F, tw)
@@ -282,9 +291,17 @@ def check_tau_tracks_inverse_F(tw: ArrayLike, tau: ArrayLike, tau_err: ArrayLike
                            np.asarray(tau_err, float)[ok])
     lo, hi = r.ci["beta"]
     lc = np.corrcoef(np.log(1 / Fs[ok]), np.log(np.asarray(tau, float)[ok]))[0, 1]
-    return {"gamma": r["beta"], "gamma_err": r.error("beta"), "gamma_ci95": [lo, hi],
-            "C": float(np.exp(r["ln_A"])), "log_correlation": float(lc),
-            "reduced_chi2": r.reduced_chi2, "n": int(ok.sum()), "holds": bool(lo <= 1 <= hi)}
+    lever = float(np.ptp(np.log(Fs[ok])))
+    out = {"gamma": r["beta"], "gamma_err": r.error("beta"), "gamma_ci95": [lo, hi],
+           "C": float(np.exp(r["ln_A"])), "log_correlation": float(lc),
+           "reduced_chi2": r.reduced_chi2, "n": int(ok.sum()), "F_range_ln": lever,
+           "holds": bool(lo <= 1 <= hi)}
+    if lever < MIN_LN_F_RANGE:
+        # F hardly changes: tau ~ 1/F cannot be told from tau = const.
+        out["holds"] = None
+        out["message"] = (f"F varies by a factor {np.exp(lever):.2f} only (< "
+                          f"{np.exp(MIN_LN_F_RANGE):.0f}): no lever arm to test tau ~ 1/F")
+    return out
 
 
 # ---------------------------------------------------------------------- model runs
@@ -555,6 +572,12 @@ def contacts_from_run(h5, taps: dict, stage: str) -> tuple[DEMContacts | None, l
     idx, F = idx[order], F[order]
     tw = idx - idx[0]
     ok = np.isfinite(F)
+    over = int(np.sum(F[ok] > 1))
+    if over:
+        msgs.append(f"sliding_fraction > 1 in {over} taps of stage {stage!r} (max "
+                    f"{np.nanmax(F):.3g}): clipped to 1; the yield count of those taps "
+                    "exceeds the contacts it was normalised by")
+        F = np.where(np.isfinite(F), np.minimum(F, 1.0), F)
     if ok.sum() < 3:
         return None, [f"only {int(ok.sum())} taps of stage {stage!r} with a sliding fraction"]
     if "n_contacts" in taps:
