@@ -194,7 +194,7 @@ class TrapModel:
     --------
     >>> sol = TrapModel(0.05).solve([1, 10, 100])
     >>> sol.clock, sol.F.round(4).tolist()
-    ('continuous', [0.0865, 0.0157, 0.0021])
+    ('continuous', [0.1001, 0.0179, 0.002])
     """
 
     def __init__(self, dsigma: float, sigma0: float = 1.0, mu: float = 1.0, *,

@@ -102,14 +102,16 @@ def brute_force(cells: GridCells, times: ArrayLike, clock: str = "taps", dt: flo
 
 
 def monte_carlo_taps(dsigma: float, n_taps: int, n_contacts: int = 100_000,
-                     sigma0: float = 1.0, mu: float = 1.0, seed: int = 0) -> np.ndarray:
+                     sigma0: float = 1.0, mu: float = 1.0, seed: int = 0,
+                     sigma0_initial: float | None = None) -> np.ndarray:
     """Fraction of ``n_contacts`` independent contacts yielding at each of ``n_taps`` taps.
 
-    Index ``n`` is tap ``n + 1``, matching the taps clock's ``F[n]``.
+    Index ``n`` is tap ``n + 1``, matching the taps clock's ``F[n]``. The initial state is
+    :math:`P_{rej}`, or the same form with mean normal force ``sigma0_initial`` if given.
     """
     rng = np.random.default_rng(seed)
-    sn = rng.exponential(sigma0, n_contacts)  # marginal of P_rej in sigma_n
-    st = rng.random(n_contacts) * mu * sn      # uniform on [0, mu sigma_n]
+    sn = rng.exponential(sigma0_initial or sigma0, n_contacts)  # marginal in sigma_n
+    st = rng.random(n_contacts) * mu * sn  # uniform on [0, mu sigma_n]
     F = np.empty(n_taps)
     for n in range(n_taps):
         yld = rng.random(n_contacts) < trap_forms.omega_paper(sn, st, dsigma, mu)
@@ -121,10 +123,14 @@ def monte_carlo_taps(dsigma: float, n_taps: int, n_contacts: int = 100_000,
 
 
 def monte_carlo_not_yielded(dsigma: float, t_w: int, t: int, n_contacts: int = 100_000,
-                            sigma0: float = 1.0, mu: float = 1.0, seed: int = 0) -> np.ndarray:
-    """Fraction of contacts with no yield during taps ``t_w + 1 .. t_w + k``, ``k = 0..t``."""
+                            sigma0: float = 1.0, mu: float = 1.0, seed: int = 0,
+                            sigma0_initial: float | None = None) -> np.ndarray:
+    """Fraction of contacts with no yield during taps ``t_w + 1 .. t_w + k``, ``k = 0..t``.
+
+    Initial state as in :func:`monte_carlo_taps`.
+    """
     rng = np.random.default_rng(seed)
-    sn = rng.exponential(sigma0, n_contacts)
+    sn = rng.exponential(sigma0_initial or sigma0, n_contacts)
     st = rng.random(n_contacts) * mu * sn
     alive = np.ones(n_contacts, bool)
     out = [1.0]

@@ -6,7 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
-from taplab.analysis import trap_reference
+from taplab.analysis import trap_forms, trap_reference
 from taplab.analysis.trap_model import TrapModel
 from taplab.workflow.errors import InputError
 
@@ -86,3 +86,21 @@ def test_monte_carlo_continuous_time():
     expect = np.array([(b - a) / 2 * w @ sol.F_at(a + (b - a) * (g + 1) / 2)
                        for a, b in itertools.pairwise(edges)])
     assert np.abs((mean - expect) / err).max() < 4.5
+
+
+def test_monte_carlo_from_another_initial_state():
+    # A general P0 (the rejuvenated form with twice the mean force) goes through the
+    # general-initial-state path of the solver, for F and for the populations behind the
+    # not-yielded fraction; same binomial 4.5-sigma criterion as above.
+    n, taps, tw = 100_000, 60, 10
+
+    def p0(sn, st):
+        return trap_forms.p_rej_paper(sn, st, sigma0=2.0)
+
+    sol = TrapModel(X, p0=p0).solve(np.arange(taps), "taps")
+    mc = trap_reference.monte_carlo_taps(X, taps, n, seed=5, sigma0_initial=2.0)
+    assert np.abs((mc - sol.F) / np.sqrt(sol.F * (1 - sol.F) / n)).max() < 4.5
+    c = sol.not_yielded(tw, np.arange(41))
+    mc_c = trap_reference.monte_carlo_not_yielded(X, tw, 40, n, seed=6, sigma0_initial=2.0)
+    sd = np.sqrt(np.maximum(c * (1 - c), 1e-12) / n)
+    assert np.abs((mc_c - c) / sd).max() < 4.5
