@@ -48,6 +48,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="print one JSON object {clock, t, F, error_estimate, ...}")
     p.add_argument("--out", type=Path, default=None,
                    help="also write the JSON object to this file (atomically)")
+    p.add_argument("--h5", type=Path, default=None, metavar="FILE",
+                   help="also write t, F, its error estimate (and tau) to the HDF5 group "
+                        "/trap_model of FILE, each with its unit")
     p.add_argument("--figure", type=Path, default=None, metavar="DIR",
                    help="write DIR/trap_fig4.png (normal and tangential distributions at "
                         "t_w = 1..1e4), DIR/trap_exponents.png (1/F, tau and local exponents, "
@@ -96,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"taplab model: warning: {m}", file=sys.stderr)
     if args.out is not None:
         store.write_json_atomic(args.out, out)
+    if args.h5 is not None:
+        _write_h5(args.h5, out)
     if args.json:
         print(json.dumps(store._jsonable(out)))
     else:
@@ -119,6 +124,26 @@ def _figures(args: argparse.Namespace, out: dict) -> dict:
     store.write_json_atomic(d / "trap_exponents.json", measured)
     return {"fig4": str(fig4), "exponents": str(expo),
             "exponents_json": str(d / "trap_exponents.json")}
+
+
+def _write_h5(path: Path, out: dict) -> None:
+    import h5py
+    from taplab.workflow import store
+
+    # times are counted in taps (the model's time unit), F per tap: both dimensionless
+    with store.atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
+        g = h5.create_group("trap_model")
+        for key in ("clock", "forms", "regime"):
+            g.attrs[key] = out[key]
+        for key in ("dsigma", "sigma0", "mu", "x"):
+            g.attrs[key] = out[key]
+        store.put(g, "t", out["t"], "1", "time in taps (model time unit)")
+        store.put(g, "F", out["F"], "1", "yield frequency: fraction of contacts per tap")
+        store.put(g, "error_estimate", out["error_estimate"], "1",
+                  "relative difference of F between two quadrature resolutions")
+        if "tau" in out:
+            store.put(g, "tau", out["tau"], "1", f"taps until the not-yielded fraction falls "
+                      f"to {out['tau_level']:g}")
 
 
 def _print_table(out: dict) -> None:

@@ -28,6 +28,18 @@ def test_taps_clock_with_tau(capsys, tmp_path):
     assert json.loads(target.read_text())["F"] == out["F"]
 
 
+def test_hdf5_output_carries_units(tmp_path, capsys):
+    h5py = pytest.importorskip("h5py")
+    target = tmp_path / "model.h5"
+    assert cli.main(["model", "--dsigma", "0.05", "--times", "1,10", "--tau",
+                     "--h5", str(target)]) == 0
+    with h5py.File(target) as h5:
+        g = h5["trap_model"]
+        assert g.attrs["clock"] == "continuous"
+        assert all(g[k].attrs["units"] == "1" for k in ("t", "F", "error_estimate", "tau"))
+        assert g["F"][0] == pytest.approx(0.1000847, rel=1e-6)
+
+
 @pytest.mark.parametrize(("argv", "field"), [
     (["--dsigma", "-0.1"], "dsigma"),
     (["--dsigma", "0.05", "--sigma0", "0"], "sigma0"),
