@@ -432,6 +432,9 @@ class TrapSolution:
         tap ``t + 1``.
     error_estimate
         Relative difference of ``F`` between two quadrature resolutions, per time.
+    estimates
+        The same for the other quantities, as they are evaluated (name -> largest difference
+        relative to the largest value); above ``rtol`` an :class:`AccuracyWarning` is raised.
     """
 
     model: TrapModel
@@ -440,10 +443,24 @@ class TrapSolution:
     F: np.ndarray
     error_estimate: np.ndarray
     horizon: float
+    estimates: dict[str, float] = field(default_factory=dict)
     _warned: set[str] = field(default_factory=set, repr=False)
 
     def _st(self, horizon: float, level: int = 1) -> _State:
         return self.model._state(max(horizon, self.horizon), level)
+
+    def _compare(self, name: str, fine: np.ndarray, coarse: np.ndarray) -> np.ndarray:
+        """Record the difference of two resolutions (relative to the largest value); warn."""
+        fine = np.asarray(fine, float)
+        ok = np.isfinite(fine) & np.isfinite(coarse)
+        scale = float(np.max(np.abs(fine[ok]), initial=0.0))
+        est = float(np.max(np.abs(fine[ok] - np.asarray(coarse)[ok]), initial=0.0)) / scale \
+            if scale > 0 else 0.0
+        self.estimates[name] = est
+        if est > self.model.rtol:
+            self._warn(name, f"{name}: error estimate {est:.2e} exceeds rtol="
+                             f"{self.model.rtol:g}; raise nodes or lower panel")
+        return fine
 
     def F_at(self, times: ArrayLike) -> np.ndarray:
         """Yield frequency at other times (same clock)."""
@@ -466,7 +483,9 @@ class TrapSolution:
         if self.clock == "taps" and t_w != round(t_w):
             raise InputError("t_w", t_w, "a whole number of taps (clock=taps)")
         dt = check_times(t, "continuous", "t")
-        return self._not_yielded(self._st(t_w + float(dt[-1])), t_w, dt)
+        h = t_w + float(dt[-1])
+        return self._compare("not_yielded", self._not_yielded(self._st(h), t_w, dt),
+                             self._not_yielded(self._st(h, 0), t_w, dt))
 
     def _population(self, st: _State, t_w: float) -> tuple[np.ndarray, np.ndarray, float]:
         """Yield probabilities, masses and frozen mass of all contacts at ``t_w``."""
@@ -507,16 +526,23 @@ class TrapSolution:
         contacts deeper than ``dsigma ln t`` do not yield before ``t``: such a ``tau`` is
         returned as ``inf`` with an :class:`AccuracyWarning` (searched up to ``1e15``).
         """
-        from scipy.optimize import brentq
-
         tws = check_times(t_w, self.clock, "t_w")
         if not 0 < level < 1:
             raise InputError("level", level, "a fraction in (0, 1)")
+        fine = self._tau(tws, level, 1)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", AccuracyWarning)
+            coarse = self._tau(tws, level, 0)
+        return self._compare("tau", fine, coarse)
+
+    def _tau(self, tws: np.ndarray, level: float, resolution: int) -> np.ndarray:
+        from scipy.optimize import brentq
+
         out = np.empty(tws.size)
         for k, tw in enumerate(tws):
             horizon = 10.0 ** math.ceil(math.log10(100.0 * max(tw, 1.0)))
             while True:
-                pop = self._population(self._st(horizon), tw)
+                pop = self._population(self._st(horizon, resolution), tw)
                 grid = np.logspace(-9, math.log10(horizon), 8 * (9 + int(math.log10(horizon))))
                 c = self._surviving(pop, grid, self.clock)
                 below = np.nonzero(c <= level)[0]
@@ -552,7 +578,9 @@ class TrapSolution:
         self._need_densities("joint")
         t = float(check_times([t], self.clock, "t")[0])
         sn, st_ = np.broadcast_arrays(np.asarray(sigma_n, float), np.asarray(sigma_t, float))
-        return self._joint(self._st(t), sn.ravel(), st_.ravel(), t).reshape(sn.shape)
+        fine = self._joint(self._st(t), sn.ravel(), st_.ravel(), t)
+        coarse = self._joint(self._st(t, 0), sn.ravel(), st_.ravel(), t)
+        return self._compare("joint", fine, coarse).reshape(sn.shape)
 
     def _joint(self, st: _State, sn: np.ndarray, stt: np.ndarray, t: float) -> np.ndarray:
         m = self.model
@@ -566,22 +594,27 @@ class TrapSolution:
         self._need_densities("normal_distribution")
         t = float(check_times([t], self.clock, "t")[0])
         sn = np.atleast_1d(np.asarray(sigma_n, float))
-        m, st = self.model, self._st(t)
-        out = np.zeros(sn.size)
-        for k, s in enumerate(sn):
-            if s <= 0:
-                continue
-            edges = trap_spectral.depth_edges(m.dsigma, m.mu * s, m.mu * s, m.panel, graded=False)
-            u, w = trap_spectral.gauss_panels(edges, m.nodes + 4)
-            out[k] = w @ self._joint(st, np.full(u.size, s), m.mu * s - u, t)
-        return out.reshape(np.shape(sigma_n)) if np.ndim(sigma_n) else out
+        m = self.model
+        out = np.zeros((2, sn.size))
+        for level in (0, 1):
+            st = self._st(t, level)
+            nodes, panel = m._resolution(level)
+            for k, s in enumerate(sn):
+                if s <= 0:
+                    continue
+                edges = trap_spectral.depth_edges(m.dsigma, m.mu * s, m.mu * s, panel,
+                                                  graded=False)
+                u, w = trap_spectral.gauss_panels(edges, nodes)
+                out[level, k] = w @ self._joint(st, np.full(u.size, s), m.mu * s - u, t)
+        res = self._compare("normal_distribution", out[1], out[0])
+        return res.reshape(np.shape(sigma_n)) if np.ndim(sigma_n) else res[0]
 
     def tangential_distribution(self, sigma_n: float, sigma_t: ArrayLike, t: float,
                                 conditional: bool = False) -> np.ndarray:
         """Density over ``sigma_t`` at fixed ``sigma_n``: joint, or conditional on ``sigma_n``."""
         p = self.joint(np.full(np.shape(sigma_t), float(sigma_n)), sigma_t, t)
         if conditional:
-            p = p / self.normal_distribution(np.array([float(sigma_n)]), t)[0]
+            p = p / self.normal_distribution(float(sigma_n), t)
         return p
 
     def _warn(self, key: str, message: str) -> None:

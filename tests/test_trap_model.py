@@ -127,6 +127,23 @@ def test_coarse_quadrature_warns_but_stays_sane():
     assert sol.mass([1e9])[0] == pytest.approx(1.0, abs=1e-12)
 
 
+def test_every_quantity_carries_an_estimate_and_warns_when_coarse():
+    # At the default resolution all estimates are far below 1e-6 (measured 1e-9..1e-11);
+    # with 3 nodes per panel they exceed it and each quantity warns on its own.
+    sn = np.linspace(0.05, 4, 9)
+    sol = TrapModel(0.05).solve([1, 100])
+    sol.not_yielded(100, [1, 10]), sol.tau([100]), sol.normal_distribution(sn, 100)
+    assert set(sol.estimates) == {"not_yielded", "tau", "normal_distribution"}
+    assert max(sol.estimates.values()) < 1e-6
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", AccuracyWarning)
+        coarse = TrapModel(0.05, nodes=3).solve([1, 100])
+    with pytest.warns(AccuracyWarning, match="normal_distribution"):
+        coarse.normal_distribution(sn, 100)
+    with pytest.warns(AccuracyWarning, match="not_yielded"):
+        coarse.not_yielded(100, [1, 10])
+
+
 def test_clocks_are_labelled_and_differ_at_small_t():
     # Same first tap; afterwards the per-tap map depletes shallow contacts faster
     # (1 - omega < exp(-omega)), so at t = 1 the taps F is lower: a sanity check of labels.
