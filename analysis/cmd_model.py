@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -102,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     if args.h5 is not None:
         _write_h5(args.h5, out)
     if args.json:
-        print(json.dumps(store._jsonable(out)))
+        print(json.dumps(_finite(out)))
     else:
         _print_table(out)
     return 0
@@ -124,6 +125,17 @@ def _figures(args: argparse.Namespace, out: dict) -> dict:
     store.write_json_atomic(d / "trap_exponents.json", measured)
     return {"fig4": str(fig4), "exponents": str(expo),
             "exponents_json": str(d / "trap_exponents.json")}
+
+
+def _finite(obj):
+    """JSON has no inf or NaN (an unreachable tau is inf): write them as null."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def _write_h5(path: Path, out: dict) -> None:
