@@ -79,15 +79,26 @@ restart the rejuvenated response, so
 Quadrature and its error
 ------------------------
 For the paper's forms the nodes are Gauss-Legendre panels in ``u`` of width
-:math:`\min(\delta\sigma, \mu\sigma_0)`, geometrically graded toward the logarithmic singularity
-of :math:`E_1` at ``u = 0``. Contacts with :math:`\omega\,t_{max} < 10^{-11}` cannot yield
-before the last time asked for: they are lumped into a frozen reservoir (``omega = 0``), so the
-matrix stays small whatever :math:`t_{max}` and the mass stays exactly one. General inputs
-(any :math:`\omega_y, P_{rej}, P_0` as functions or on points of the cone) are sampled on a
-fine cone quadrature and reduced by Gauss rules per panel of :math:`-\ln\omega` (Lanczos on
-the discrete measure): the same diagonal-plus-rank-one structure, on a few hundred nodes. Each
-solve is done at two resolutions; their difference is the reported ``error_estimate`` and an
+``panel`` x :math:`\min(\delta\sigma, \mu\sigma_0)` (the scales of :math:`\omega` and of
+:math:`E_1`); the first panel, which holds the logarithmic singularity of :math:`E_1` at
+``u = 0``, gets a Gauss rule for the weight :math:`E_1` itself (Lanczos on a geometrically
+graded fine rule), so the singularity costs no extra nodes. Contacts with
+:math:`\omega\,t_{max} < 10^{-11}` cannot yield before the last time asked for: they are
+lumped into a frozen reservoir (``omega = 0``), so the matrix stays small (~200 nodes)
+whatever :math:`t_{max}` and the mass stays one. General inputs (any
+:math:`\omega_y, P_{rej}, P_0` as functions or on points of the cone) are sampled on a fine
+cone quadrature and reduced by Gauss rules per panel of :math:`-\ln\omega` (Lanczos on the
+discrete measure): the same diagonal-plus-rank-one structure, on a few hundred nodes. Each
+solve is done at two resolutions; the finer one is returned, their difference is the
+``error_estimate`` (and :attr:`TrapSolution.estimates` for the other quantities) and an
 :class:`AccuracyWarning` is raised when it exceeds ``rtol``.
+
+Limits of the arithmetic: LAPACK gives the rates to an absolute ~1e-16, so the slowest modes
+carry a relative error that grows with ``t``; the mass defect is ~1e-12 at ``t = 1e6`` and up
+to ~5e-11 at ``t = 1e9``. For a general initial state the renewed density ``G`` is summed by
+partial fractions over the poles :math:`\lambda_i` and :math:`-\omega_{0,j}`, which can lose
+digits when two poles nearly coincide; it is clipped at zero (``F`` itself keeps the positive
+form above).
 
 Stationary state (x > 1)
 ------------------------
