@@ -123,6 +123,10 @@ from taplab.workflow.errors import InputError
 __all__ = ["AccuracyWarning", "NotComputedError", "TrapModel", "TrapSolution"]
 
 
+#: total-probability defect above which a solution warns
+MASS_TOL = 1e-9
+
+
 class AccuracyWarning(UserWarning):
     """A trap-model result is less accurate than the requested tolerance."""
 
@@ -373,6 +377,13 @@ class TrapModel:
                 f"trap model: F relative error estimate {err.max():.2e} exceeds rtol="
                 f"{self.rtol:g} (dsigma/sigma0={self.dsigma / self.sigma0:g}, nodes="
                 f"{self.nodes}); raise nodes or lower panel", AccuracyWarning, stacklevel=2)
+        # conservation is exact in exact arithmetic: its defect at the last time measures
+        # the round-off of the slowest modes, which the two resolutions share
+        defect = abs(float(sol.mass(t[-1:])[0]) - 1.0)
+        sol.estimates["mass_defect"] = defect
+        if defect > MASS_TOL:
+            warnings.warn(f"trap model: total probability off by {defect:.1e} at t={t[-1]:g} "
+                          f"(round-off of the slowest modes)", AccuracyWarning, stacklevel=2)
         self._last = sol
         return sol
 

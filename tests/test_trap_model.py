@@ -133,7 +133,7 @@ def test_every_quantity_carries_an_estimate_and_warns_when_coarse():
     sn = np.linspace(0.05, 4, 9)
     sol = TrapModel(0.05).solve([1, 100])
     sol.not_yielded(100, [1, 10]), sol.tau([100]), sol.normal_distribution(sn, 100)
-    assert set(sol.estimates) == {"not_yielded", "tau", "normal_distribution"}
+    assert set(sol.estimates) == {"mass_defect", "not_yielded", "tau", "normal_distribution"}
     assert max(sol.estimates.values()) < 1e-6
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", AccuracyWarning)
