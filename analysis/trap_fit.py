@@ -100,9 +100,12 @@ def fit_yield_curve(t: ArrayLike, F_obs: ArrayLike, F_err: ArrayLike | None = No
                          "two 1-D arrays of equal length, more points than parameters")
     if np.any(~np.isfinite(t)) or np.any(t < 0) or np.any(np.diff(t) < 0):
         raise InputError("t", "values", "finite, >= 0 and increasing")
-    if np.any(~np.isfinite(F_obs)) or np.any(F_obs <= 0) or np.any(F_obs > 1):
-        raise InputError("F_obs", "values", "yield fractions in (0, 1]")
     weighted = F_err is not None
+    # a tap without any yield is a valid observation when errors are given (linear
+    # residuals); the unweighted fit is on ln F and needs F > 0
+    floor_ok = (F_obs >= 0) if weighted else (F_obs > 0)
+    if np.any(~np.isfinite(F_obs)) or not np.all(floor_ok) or np.any(F_obs > 1):
+        raise InputError("F_obs", "values", "yield fractions in [0, 1] (> 0 without F_err)")
     if weighted:
         F_err = np.asarray(F_err, float)
         if F_err.shape != F_obs.shape or np.any(~(F_err > 0)):

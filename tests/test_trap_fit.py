@@ -32,6 +32,15 @@ def test_recovers_x_and_time_scale_from_exact_data():
     assert fit.chi2 < 1e-12
 
 
+def test_zero_yield_taps_are_data_when_errors_are_given():
+    # Small samples see taps without yields; with errors they enter the chi-square.
+    t = np.arange(50.0)
+    F = model_curve(0.05, t, "taps")
+    obs = np.where(t % 10 == 9, 0.0, F)
+    fit = fit_yield_curve(t, obs, np.full(t.size, 1e-3), clock="taps")
+    assert fit.success and 0.03 < fit.x < 0.07
+
+
 @pytest.mark.parametrize(("t", "F"), [([0, 1], [0.1, 0.0]), ([1, 0], [0.1, 0.1]),
                                       ([0, 1], [0.1])])
 def test_bad_data_is_refused(t, F):
