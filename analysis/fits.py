@@ -337,6 +337,14 @@ def _multistart(f: Callable, names: Sequence[str], model: str, n: NDArray, phi: 
         except (RuntimeError, ValueError):
             continue
         r = _finish(model, names, f, n, phi, s, popt, pcov)
+        lo, hi = np.asarray(bounds[0], float), np.asarray(bounds[1], float)
+        tol = 1e-6 * np.maximum(np.abs(hi - lo), 1e-12)
+        at = [nm for nm, v, a, b, e in zip(names, popt, lo, hi, tol, strict=True)
+              if v - a < e or b - v < e]
+        if at:
+            # A law whose asymptote runs into its physical bound is not supported by the data.
+            r.success = False
+            r.message = f"{', '.join(at)} at the bound of the fit: the curve does not settle"
         if best is None or r.chi2 < best.chi2:
             best = r
     if best is None:

@@ -105,3 +105,10 @@ def test_stretched_exponential_flags_decay_faster_than_first_lag():
     t = np.arange(1, 10)
     r = fits.fit_stretched_exponential(t, fits.stretched_exponential(t, 0.01, 0.8))
     assert not r.success and "upper bound" in r.message
+
+
+def test_compaction_fit_flags_an_asymptote_at_the_bound():
+    # A straight rise in ln n never saturates: Knight's phi_f runs to the crystal bound.
+    n = np.arange(1, 40.0)
+    r = fits.fit_knight(n, 0.59 + 0.004 * np.log(n))
+    assert not r.success and "bound" in r.message
