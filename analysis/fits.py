@@ -338,7 +338,7 @@ def _multistart(f: Callable, names: Sequence[str], model: str, n: NDArray, phi: 
             continue
         r = _finish(model, names, f, n, phi, s, popt, pcov)
         lo, hi = np.asarray(bounds[0], float), np.asarray(bounds[1], float)
-        tol = 1e-6 * np.maximum(np.abs(hi - lo), 1e-12)
+        tol = 1e-4 * np.maximum(np.abs(hi - lo), 1e-12)
         at = [nm for nm, v, a, b, e in zip(names, popt, lo, hi, tol, strict=True)
               if v - a < e or b - v < e]
         if at:
