@@ -338,9 +338,9 @@ def _multistart(f: Callable, names: Sequence[str], model: str, n: NDArray, phi: 
             continue
         r = _finish(model, names, f, n, phi, s, popt, pcov)
         lo, hi = np.asarray(bounds[0], float), np.asarray(bounds[1], float)
-        tol = 1e-4 * np.maximum(np.abs(hi - lo), 1e-12)
-        at = [nm for nm, v, a, b, e in zip(names, popt, lo, hi, tol, strict=True)
-              if v - a < e or b - v < e]
+        # Within 1e-4 of a bound, relative to the bound itself (bounds span decades for n0).
+        at = [nm for nm, v, a, b in zip(names, popt, lo, hi, strict=True)
+              if v - a <= 1e-4 * max(abs(a), 1e-12) or b - v <= 1e-4 * max(abs(b), 1e-12)]
         if at:
             # A law whose asymptote runs into its physical bound is not supported by the data.
             r.success = False
