@@ -93,9 +93,12 @@ solve is done at two resolutions; the finer one is returned, their difference is
 ``error_estimate`` (and :attr:`TrapSolution.estimates` for the other quantities) and an
 :class:`AccuracyWarning` is raised when it exceeds ``rtol``.
 
-Limits of the arithmetic: LAPACK gives the rates to an absolute ~1e-16, so the slowest modes
-carry a relative error that grows with ``t``; the mass defect is ~1e-12 at ``t = 1e6`` and up
-to ~5e-11 at ``t = 1e9``. For a general initial state the renewed density ``G`` is summed by
+Limits of the arithmetic: LAPACK gives the rates to an absolute ~1e-16 (MRRR keeps the slow
+ones much better than divide and conquer). The mass defect stays below ~2e-13 up to
+``t = 1e9`` except just below the transition (``0.7 < x < 1``), where the deep traps form a
+near-degenerate cluster of rates near 0 and the mass drifts by ~3e-17 per unit time (5e-10 to
+3e-8 at ``t = 1e9``); every solve checks the mass at its last time and warns above 1e-9.
+For a general initial state the renewed density ``G`` is summed by
 partial fractions over the poles :math:`\lambda_i` and :math:`-\omega_{0,j}`, which can lose
 digits when two poles nearly coincide; it is clipped at zero (``F`` itself keeps the positive
 form above).

@@ -82,16 +82,14 @@ def test_stationary_initial_state_stays_put():
 @pytest.mark.parametrize("x", [1e-3, 0.05, 1.0, 100.0])
 def test_mass_conserved_and_nothing_negative_up_to_1e9(x, clock):
     # Probability is conserved by construction (sum p = 1, exact zero mode when nothing is
-    # frozen); the defect is round-off of ~200 positive terms, 1e-12 up to t = 1e6. Beyond,
-    # the absolute round-off of LAPACK's slowest rates, amplified by t, shows (measured
-    # 1.4e-12 at t = 3e7 and 2.1e-11 at 1e9 for x = 0.05), hence 1e-10 up to t = 1e9.
+    # frozen); the defect is round-off of ~200 positive terms and of the slowest rates,
+    # measured <= 2e-13 up to t = 1e9 for these x, hence 1e-12.
     t = np.unique(np.round(np.logspace(0, 9, 19)))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", AccuracyWarning)
         sol = TrapModel(x).solve(t, clock)
     assert np.all(np.isfinite(sol.F)) and np.all(sol.F > 0)
-    defect = np.abs(sol.mass(t[::3]) - 1.0)
-    assert np.all(defect[t[::3] <= 1e6] < 1e-12) and np.all(defect < 1e-10)
+    assert np.all(np.abs(sol.mass(t[::3]) - 1.0) < 1e-12)
     c = sol.not_yielded(1000, np.logspace(0, 8, 17))
     assert np.all((c >= 0) & (c <= 1)) and np.all(np.diff(c) <= 1e-15)
 
@@ -117,6 +115,15 @@ def test_error_falls_with_nodes():
             for n in (4, 6, 8, 10)]
     assert all(a > 10 * b for a, b in itertools.pairwise(errs))
     assert errs[2] < 1e-7  # the default (8 nodes, panel 2) meets the 1e-6 target
+
+
+def test_mass_defect_near_the_transition_is_reported():
+    # Just below x = 1 the deep traps form a near-degenerate cluster of rates near 0 whose
+    # round-off drifts the mass by ~3e-17 per unit time (measured 2.8e-8 at t = 1e9 for
+    # x = 0.9): the solver must say so rather than return it silently.
+    with pytest.warns(AccuracyWarning, match="total probability"):
+        sol = TrapModel(0.9).solve([1, 1e9])
+    assert sol.estimates["mass_defect"] > 1e-9
 
 
 def test_coarse_quadrature_warns_but_stays_sane():
