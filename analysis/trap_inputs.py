@@ -108,11 +108,29 @@ def paper_measures(dsigma: float, sigma0: float, mu: float, horizon: float, node
     return Measures(omega, p, frozen, None, None, 0.0, horizon)
 
 
+def merge_equal(omega: np.ndarray, mass: np.ndarray, rel: float = 1e-12
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Merge points whose yield probabilities agree to ``rel``: they evolve identically.
+
+    This is the exact reduction behind the depth variable; it also removes the degenerate
+    rates (eigenvectors orthogonal to ``s``) that equal omegas would create.
+    """
+    order = np.argsort(omega, kind="stable")
+    om, m = omega[order], mass[order]
+    new_group = np.ones(om.size, bool)
+    new_group[1:] = np.diff(om) > rel * om[1:]
+    idx = np.cumsum(new_group) - 1
+    total = np.bincount(idx, weights=m)
+    centre = np.bincount(idx, weights=m * om) / np.where(total > 0, total, 1.0)
+    first = om[new_group]
+    return np.where(total > 0, centre, first), total
+
+
 def _reduce(omega: np.ndarray, mass: np.ndarray, nodes: int, panel: float
             ) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss rules per panel in ``z = -ln omega`` when there are too many points."""
+    """Merge equal omegas; Gauss rules per panel in ``z = -ln omega`` if still too many."""
     keep = mass > 0
-    omega, mass = omega[keep], mass[keep]
+    omega, mass = merge_equal(omega[keep], mass[keep])
     if omega.size <= MAX_DIRECT:
         return omega, mass
     z = -np.log(omega)

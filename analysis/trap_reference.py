@@ -57,8 +57,8 @@ def grid_cells(dsigma: float, sigma0: float = 1.0, mu: float = 1.0, n_sigma_n: i
     return GridCells(SN.ravel(), ST.ravel(), area.ravel(), omega.ravel(), mass.ravel())
 
 
-def brute_force(cells: GridCells, times: ArrayLike, clock: str = "taps", dt: float = 1.0
-                ) -> np.ndarray:
+def brute_force(cells: GridCells, times: ArrayLike, clock: str = "taps", dt: float = 1.0,
+                m0: np.ndarray | None = None) -> np.ndarray:
     """Yield frequency at ``times`` by stepping the grid density from :math:`P_{rej}`.
 
     Parameters
@@ -71,6 +71,8 @@ def brute_force(cells: GridCells, times: ArrayLike, clock: str = "taps", dt: flo
         ``"taps"``: the exact map per tap. ``"continuous"``: explicit Euler of step ``dt``.
     dt
         Euler step; ``dt <= 1`` keeps ``1 - omega dt >= 0`` (positivity) since ``omega <= 1``.
+    m0
+        Initial masses of the cells (default: the rejuvenated ones).
 
     Returns
     -------
@@ -86,7 +88,7 @@ def brute_force(cells: GridCells, times: ArrayLike, clock: str = "taps", dt: flo
     k_out = np.rint(t / step).astype(np.int64)
     if np.any(np.abs(k_out * step - t) > 1e-9 * np.maximum(t, 1)) or np.any(np.diff(k_out) < 0):
         raise InputError("times", times, f"increasing multiples of the step {step:g}")
-    m = cells.p_mass.copy()
+    m = (cells.p_mass if m0 is None else np.asarray(m0, float)).copy()
     p = cells.p_mass
     om = cells.omega
     keep = 1.0 - step * om

@@ -24,6 +24,23 @@ def test_spectral_equals_the_grid_map_on_the_same_cells():
     assert model.solve(t, "taps").F == pytest.approx(brute, rel=1e-9)
 
 
+def test_general_initial_state_on_the_same_cells():
+    # P0 concentrated on the weak contacts (sigma_n < 0.5): the general-initial-state path
+    # of the solver against the stepped map on the same cells, again round-off apart.
+    cells = trap_reference.grid_cells(X, n_sigma_n=60, n_q=60)
+    m0 = np.where(cells.sigma_n < 0.5, cells.p_mass, 0.0)
+    m0 /= m0.sum()
+    t = np.arange(0, 101, 10)
+    brute = trap_reference.brute_force(cells, t, "taps", m0=m0)
+    model = TrapModel.from_points(cells.area, cells.omega, cells.p_mass / cells.area,
+                                  m0 / cells.area)
+    sol = model.solve(t, "taps")
+    assert sol.F == pytest.approx(brute, rel=1e-9)
+    # the populations behind not_yielded conserve the mass too (cells with equal omega must
+    # be merged for the partial fractions to stay finite)
+    assert sol.mass(t) == pytest.approx(1.0, abs=1e-12)
+
+
 def test_grid_converges_to_the_depth_solution_at_second_order():
     # Midpoint cells: error ~ h^2, so halving h must divide it by ~4 (at least 3).
     t = np.arange(0, 51, 5)
