@@ -58,14 +58,15 @@ class YieldFit:
 
 def model_curve(x: float, t: np.ndarray, clock: str, t0: float = 1.0) -> np.ndarray:
     """The paper's ``F`` at observed times ``t`` for ``x`` and time scale ``t0``."""
-    from taplab.analysis import trap_model
+    from taplab.analysis import trap_model, trap_solution
 
     model = trap_model.TrapModel(x, 1.0, 1.0)
     tm = np.asarray(t, float) / t0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", trap_model.AccuracyWarning)
-        state = model._state(max(1.0, float(tm.max())), 0)
-        return trap_model._yield(state, tm, clock) / t0
+        # one resolution (error ~1e-8, far below any data) and real model times
+        state = model.state(max(1.0, float(tm.max())), 0)
+        return trap_solution.yield_of(state, tm, clock) / t0
 
 
 def fit_yield_curve(t: ArrayLike, F_obs: ArrayLike, F_err: ArrayLike | None = None,
