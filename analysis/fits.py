@@ -27,6 +27,9 @@ CONFIDENCE = 0.95
 #: A stretched-exponential fit measures tau and alpha only with lags inside the decay; below
 #: G_LO the finite probe's sampling noise dominates, above G_HI the decay is not yet seen.
 G_LO, G_HI = 0.05, 0.95
+#: tau is measured only up to this multiple of the longest lag, i.e. while g has decayed to
+#: about 1/2 (exp(-(1/2)^0.8) = 0.56) within the lags.
+MAX_EXTRAPOLATION = 2.0
 #: Upper bound of any packing fraction: close-packed crystal, pi / sqrt(18). The paper's packs
 #: crystallise partly, so this, not random close packing, bounds the asymptote.
 PHI_MAX = float(np.pi / np.sqrt(18.0))
@@ -191,8 +194,8 @@ def fit_stretched_exponential(t: ArrayLike, g: ArrayLike, g_err: ArrayLike | Non
     -------
     FitResult
         Parameters ``tau`` [taps] and ``alpha``; ``success`` is False when fewer than two lags
-        fall inside the decay (``G_LO < g < G_HI``: ``tau`` is then a bound) or the fit does
-        not converge.
+        fall inside the decay (``G_LO < g < G_HI``: ``tau`` is then a bound), when ``tau``
+        exceeds ``MAX_EXTRAPOLATION`` times the longest lag, or when the fit does not converge.
     """
     from scipy.optimize import curve_fit
 
@@ -241,6 +244,11 @@ def fit_stretched_exponential(t: ArrayLike, g: ArrayLike, g_err: ArrayLike | Non
         res.success = False
         res.message = (f"only {inside} lag(s) with {G_LO} < g < {G_HI}: tau is bracketed but "
                        "alpha is not measured")
+    elif np.exp(res["ln_tau"]) > MAX_EXTRAPOLATION * t.max():
+        # g has not come down to ~1/2 within the lags: tau would be an extrapolation.
+        res.success = False
+        res.message = (f"tau = {np.exp(res['ln_tau']):.3g} is beyond {MAX_EXTRAPOLATION:g} x "
+                       f"the longest lag {t.max():g}: extrapolated, not measured")
     # Report tau itself with the delta-method error and the exponentiated interval.
     ln_tau, e = res["ln_tau"], res.error("ln_tau")
     tau = np.exp(ln_tau)

@@ -112,3 +112,10 @@ def test_compaction_fit_flags_an_asymptote_at_the_bound():
     n = np.arange(1, 40.0)
     r = fits.fit_knight(n, 0.59 + 0.004 * np.log(n))
     assert not r.success and "bound" in r.message
+
+
+def test_stretched_exponential_refuses_to_extrapolate_tau():
+    # g falls from 1 to 0.83 over the lags: a tau of 1000 taps would be pure extrapolation.
+    t = np.arange(1, 101.0)
+    r = fits.fit_stretched_exponential(t, fits.stretched_exponential(t, 1000.0, 0.8))
+    assert not r.success and "extrapolated" in r.message
