@@ -47,7 +47,9 @@ def correlation_functions(res, path: Path, n_curves: int = 3) -> Path:
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    fitted = [tw for tw, r in sorted(res.per_tw.items())]
+    # Waiting times with a successful fit first (Fig. 2 shows measured decays), spread over
+    # their range; only when there are none, the first measured curves.
+    fitted = [tw for tw, r in sorted(res.per_tw.items()) if r.success]
     if fitted:
         pick = sorted({fitted[round(i)] for i in np.linspace(0, len(fitted) - 1,
                                                                   min(n_curves, len(fitted)))})
@@ -58,7 +60,7 @@ def correlation_functions(res, path: Path, n_curves: int = 3) -> Path:
         t, g, e = res.curve(tw)
         ax.errorbar(t, g, yerr=e, fmt="o-", ms=4, color=col, label=f"DEM, $t_w$ = {tw}")
         r = res.per_tw.get(tw)
-        if r is not None and np.all(np.isfinite(r.values)):
+        if r is not None and r.success:
             tt = np.logspace(np.log10(max(t.min(), 1) / 2), np.log10(t.max() * 2), 100)
             ax.plot(tt, stretched_exponential(tt, r["tau"], r["alpha"]), "--", color=col,
                     label=fr"fit $\tau$ = {r['tau']:.3g}, $\alpha$ = {r['alpha']:.2f}")
