@@ -139,8 +139,16 @@ def read_states(path: str | Path) -> tuple[list[RestState], dict[str, NDArray], 
         root_box = _box_from(h5.attrs)
         taps = read_taps(h5)
         for key in sorted(h5.get("states", {})):
-            grp = h5["states"][key]
             where = f"{path}: snapshot /states/{key}"
+            try:
+                grp = h5["states"][key]
+            except (KeyError, OSError) as exc:
+                # States may be external links into the stage folders; a moved or partial
+                # copy of the run breaks them.
+                link = h5["states"].get(key, getlink=True)
+                target = getattr(link, "filename", "?")
+                raise DataError(f"{where}: cannot open ({exc}); it links to {target}, "
+                                "relative to the run directory") from None
             if "particles" not in grp:
                 raise DataError(f"{where}: no particles group")
             pg = grp["particles"]
