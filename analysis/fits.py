@@ -258,13 +258,15 @@ def fit_stretched_exponential(t: ArrayLike, g: ArrayLike, g_err: ArrayLike | Non
     def f_tau(tt, tau_, alpha):
         return stretched_exponential(tt, tau_, alpha)
 
-    cov = res.cov.copy()
     jac = np.diag([tau, 1.0])
+    with np.errstate(invalid="ignore", over="ignore"):
+        # An unconstrained fit carries an infinite covariance: it stays inf/nan, flagged above.
+        cov_tau = jac @ res.cov @ jac
     return FitResult("stretched_exponential", ("tau", "alpha"),
                      np.array([tau, res["alpha"]]), np.array([tau * e, res.error("alpha")]),
                      {"tau": (float(np.exp(lo)), float(np.exp(hi))), "alpha": res.ci["alpha"]},
                      res.chi2, res.dof, res.r2, res.aic, res.n, res.success, res.message,
-                     jac @ cov @ jac, f_tau)
+                     cov_tau, f_tau)
 
 
 # ----------------------------------------------------------------------------- power law
