@@ -72,7 +72,7 @@ def main(args: argparse.Namespace) -> int:
     """Run the fit stage; returns the exit code."""
     import h5py
     import numpy as np
-    from taplab.analysis import aging, dws, fit_figures, model_compare
+    from taplab.analysis import aging, dws, model_compare
     from taplab.workflow import store
     from taplab.workflow.errors import ConfigError, InputError
     from taplab.workflow.layout import RunLayout
@@ -134,6 +134,29 @@ def main(args: argparse.Namespace) -> int:
     comp, curve = _compaction(taps, res.stage, "this run")
     out["compaction"] = comp
 
+    trap, scores, exp_fit, force_models = _trap_block(contacts, out, args)
+    out["trap_model"] = trap
+    out["messages"] = messages
+
+    figures = [] if args.no_figures else _figures(lay, args, res, hertz, out, curve, contacts,
+                                                  scores, exp_fit, force_models)
+    out["figures"] = [str(p.relative_to(lay.root)) for p in figures]
+    store.write_json_atomic(lay.root / "fit.json", out)
+    _write_h5(lay.h5, res)
+    print(f"fit: alpha = {_fmt((out['alpha'] or {}).get('value'))}, "
+          f"beta = {_fmt(out['beta'].get('value'))}, "
+          f"dsigma/(mu sigma0) = {_fmt(trap.get('dsigma_over_sigma0'))} "
+          f"-> {lay.root / 'fit.json'}")
+    for msg in messages:
+        print(f"  note: {msg}")
+    return 0
+
+
+def _trap_block(contacts, out: dict, args: argparse.Namespace):
+    """The trap model against the DEM: fits, prediction, hypothesis checks (JSON-ready)."""
+    from taplab.analysis import model_compare
+    from taplab.workflow.errors import ConfigError, InputError
+
     trap: dict = {}
     scores = []
     exp_fit = None
@@ -188,55 +211,53 @@ def main(args: argparse.Namespace) -> int:
     else:
         trap["available"] = False
     trap.setdefault("dsigma_over_sigma0", None)
-    out["trap_model"] = trap
-    out["messages"] = messages
+    return trap, scores, exp_fit, force_models
+
+
+def _figures(lay, args: argparse.Namespace, res, hertz, out: dict, curve, contacts, scores,
+             exp_fit, force_models) -> list[Path]:
+    """Figs. 1-3 from the DEM and the model comparison; returns the paths written."""
+    import h5py
+    from taplab.analysis import aging, fit_figures
+    from taplab.workflow import store
+    from taplab.workflow.errors import InputError
 
     figures = []
-    if not args.no_figures:
-        lay.figures.mkdir(parents=True, exist_ok=True)
-        figures.append(fit_figures.correlation_functions(res, lay.figures / "fit_g_tw.png"))
-        curves = [_curve(out, f"this run, $\\phi_s$ = {_fmt(out['phi_s'])}")]
-        if hertz is not None:
-            figures.append(fit_figures.correlation_functions(
-                hertz, lay.figures / "fit_g_tw_hertz.png"))
-            curves.append(_curve(out["hertz_rescaled"], "this run, Hertz-rescaled"))
-        for other in args.compare:
-            try:
-                o = store.read_json(Path(other) / "fit.json")
-            except (OSError, ValueError) as exc:
-                raise InputError("--compare", str(other), f"a run with fit.json ({exc})"
-                                 ) from None
-            curves.append(_curve(o, f"{Path(other).name}, $\\phi_s$ = {_fmt(o.get('phi_s'))}"))
-        figures.append(fit_figures.tau_vs_tw(curves, lay.figures / "fit_tau_tw.png"))
-        comp_curves = [curve] if curve else []
-        for other in args.compare:
-            try:
-                with h5py.File(Path(other) / "run.h5", "r") as h5o:
-                    t_o = aging.read_taps(h5o)
-            except OSError:
-                continue
-            st_o = _probing_stage_of(t_o)
-            c_o = _compaction(t_o, st_o, f"{Path(other).name}")[1]
-            if c_o:
-                comp_curves.append(c_o)
-        if comp_curves:
-            figures.append(fit_figures.compaction(comp_curves,
-                                                  lay.figures / "fit_compaction.png"))
-        if contacts is not None:
-            figures.append(fit_figures.model_comparison(
-                contacts, scores,
-                lay.figures / "fit_trap_model.png", exp_fit=exp_fit,
-                force_models=force_models))
-    out["figures"] = [str(p.relative_to(lay.root)) for p in figures]
-    store.write_json_atomic(lay.root / "fit.json", out)
-    _write_h5(lay.h5, res)
-    print(f"fit: alpha = {_fmt((out['alpha'] or {}).get('value'))}, "
-          f"beta = {_fmt(out['beta'].get('value'))}, "
-          f"dsigma/(mu sigma0) = {_fmt(trap.get('dsigma_over_sigma0'))} "
-          f"-> {lay.root / 'fit.json'}")
-    for msg in messages:
-        print(f"  note: {msg}")
-    return 0
+    lay.figures.mkdir(parents=True, exist_ok=True)
+    figures.append(fit_figures.correlation_functions(res, lay.figures / "fit_g_tw.png"))
+    curves = [_curve(out, f"this run, $\\phi_s$ = {_fmt(out['phi_s'])}")]
+    if hertz is not None:
+        figures.append(fit_figures.correlation_functions(
+            hertz, lay.figures / "fit_g_tw_hertz.png"))
+        curves.append(_curve(out["hertz_rescaled"], "this run, Hertz-rescaled"))
+    for other in args.compare:
+        try:
+            o = store.read_json(Path(other) / "fit.json")
+        except (OSError, ValueError) as exc:
+            raise InputError("--compare", str(other), f"a run with fit.json ({exc})"
+                             ) from None
+        curves.append(_curve(o, f"{Path(other).name}, $\\phi_s$ = {_fmt(o.get('phi_s'))}"))
+    figures.append(fit_figures.tau_vs_tw(curves, lay.figures / "fit_tau_tw.png"))
+    comp_curves = [curve] if curve else []
+    for other in args.compare:
+        try:
+            with h5py.File(Path(other) / "run.h5", "r") as h5o:
+                t_o = aging.read_taps(h5o)
+        except OSError:
+            continue
+        st_o = _probing_stage_of(t_o)
+        c_o = _compaction(t_o, st_o, f"{Path(other).name}")[1]
+        if c_o:
+            comp_curves.append(c_o)
+    if comp_curves:
+        figures.append(fit_figures.compaction(comp_curves,
+                                              lay.figures / "fit_compaction.png"))
+    if contacts is not None:
+        figures.append(fit_figures.model_comparison(
+            contacts, scores,
+            lay.figures / "fit_trap_model.png", exp_fit=exp_fit,
+            force_models=force_models))
+    return figures
 
 
 def _tau_vs_F(out: dict, contacts) -> dict:
