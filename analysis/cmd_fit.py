@@ -147,6 +147,10 @@ def main(args: argparse.Namespace) -> int:
           f"beta = {_fmt(out['beta'].get('value'))}, "
           f"dsigma/(mu sigma0) = {_fmt(trap.get('dsigma_over_sigma0'))} "
           f"-> {lay.root / 'fit.json'}")
+    hz = out.get("hertz_rescaled", {})
+    if "alpha" in hz:
+        print(f"  Hertz-rescaled (x {hz['displacement_scale']:.3g}): alpha = "
+              f"{_fmt(hz['alpha'].get('value'))}, beta = {_fmt(hz['beta'].get('value'))}")
     for msg in messages:
         print(f"  note: {msg}")
     return 0
