@@ -38,7 +38,7 @@ demo: setup
 
 test: setup
 	$(BIN)/ruff check workflow analysis tests benchmarks
-	$(BIN)/python -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q
 
 lint: setup
 	$(BIN)/ruff check workflow analysis tests benchmarks

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import os
+
+# Small eigen-decompositions and fits run 10-100x slower with OpenBLAS threads fighting
+# for two shared cores; one thread per process (set before numpy loads).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import shutil
 from pathlib import Path
 
@@ -38,7 +42,7 @@ def liggghts_bin() -> str:
 def tiny_run(tmp_path_factory: pytest.TempPathFactory, liggghts_bin: str) -> Path:
     """The shipped ``tiny`` protocol, run once for the session (about 20 s on one core)."""
     from taplab.workflow import protocol
-    from taplab.workflow.runner import RunOptions, Runner
+    from taplab.workflow.runner import Runner, RunOptions
 
     out = tmp_path_factory.mktemp("tiny") / "run"
     Runner(protocol.read("tiny"), out, RunOptions(progress=False)).run()

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import tomllib
-
 import pytest
-
+import tomllib
 from taplab.workflow import protocol, schedule
 from taplab.workflow.cli import main
 from taplab.workflow.errors import InputError
@@ -115,3 +113,8 @@ def test_cli_missing_liggghts_exits_2(tmp_path, capsys, monkeypatch):
 def test_shipped_files_are_valid_toml():
     for path in protocol.shipped().values():
         tomllib.loads(path.read_text())
+
+
+def test_amplitude_beyond_a_quarter_diameter_is_refused():
+    with pytest.raises(InputError, match=r"stages\[1\]\.amplitude_m.*quarter bead diameter"):
+        protocol.from_dict(_with("stages[1].amplitude_m", 1e-4))

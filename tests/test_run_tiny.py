@@ -9,7 +9,6 @@ import subprocess
 import h5py
 import numpy as np
 import pytest
-
 from taplab.workflow import deck, protocol
 
 pytestmark = pytest.mark.liggghts
@@ -100,11 +99,12 @@ def test_strong_taps_compact_a_loose_pack_more_than_gentle_ones(tmp_path, monkey
     """From one loose pack (shared through the stage cache), 3 strong or 3 gentle taps.
 
     phi_com (from the centre of mass, printed by LIGGGHTS at every rest state) resolves
-    changes of 1e-4 on 140 beads. Strong taps (Gamma ~ 34) must compact the loose pack, and
-    at least twice as much as gentle ones (Gamma ~ 5.6) do; the factor 2 leaves room for the
-    gentle taps' own compaction of a loose pack, which the paper also reports.
+    changes of 1e-4 on 140 beads. Strong taps (Gamma = 1.54) must compact the loose pack, and
+    at least 5 times as much as gentle ones (Gamma = 0.26) do (measured on a 6-diameter pack:
+    23 times); the margin leaves room for the gentle taps' own compaction of a loose pack,
+    which the paper also reports.
     """
-    from taplab.workflow.runner import RunOptions, Runner
+    from taplab.workflow.runner import Runner, RunOptions
 
     monkeypatch.setenv("TAPLAB_CACHE", str(tmp_path / "cache"))
     base = {"scene": {"cell": {"window_x_diameters": 5.0, "window_y_diameters": 5.0,
@@ -121,4 +121,4 @@ def test_strong_taps_compact_a_loose_pack_more_than_gentle_ones(tmp_path, monkey
     # the second run reused the first one's preparation
     assert (tmp_path / "cache").is_dir()
     assert gain["compact"] > 1e-3
-    assert gain["compact"] > 2 * gain["gentle"]
+    assert gain["compact"] > 5 * gain["gentle"]

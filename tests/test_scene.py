@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-
 from taplab.workflow.scene import G0, Beads, Fluid, Scene, Vibration
 
 

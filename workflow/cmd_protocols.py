@@ -11,6 +11,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "stages. With a file, validate it and print its parameters (inputs and "
                        "derived numbers: time step, Gamma of each stage, bead count) as JSON.")
     p.add_argument("protocol", nargs="?", help="protocol file or name to validate and show")
+    p.add_argument("--keys", action="store_true", help="print every protocol key with its "
+                   "default, unit, allowed range and source, as a markdown table")
     p.set_defaults(func=main)
 
 
@@ -19,6 +21,11 @@ def main(args: argparse.Namespace) -> int:
 
     from taplab.workflow import protocol
 
+    if args.keys:
+        from taplab.workflow.keys import markdown
+
+        print(markdown())
+        return 0
     if args.protocol:
         found = protocol.read_variants(args.protocol)
         docs = {label or "": p.as_dict() for label, p in found}

@@ -12,6 +12,7 @@ import os
 import re
 import shutil
 import subprocess
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,14 +22,43 @@ from taplab.workflow.errors import ConfigError, SimulationError
 SUPPORTED_MAJOR = "3.8"
 _VERSION_RE = re.compile(r"LIGGGHTS \(Version LIGGGHTS-PUBLIC ([0-9.]+)")
 MARK = "TAPLAB "
+#: A healthy segment writes a few MB of log; more means LIGGGHTS is looping on an error.
+MAX_LOG_BYTES = int(os.environ.get("TAPLAB_MAX_LOG_BYTES", 512 * 2**20))
+
+
+class _LogWatchdog(threading.Thread):
+    """Kill the process if its log file outgrows MAX_LOG_BYTES (checked twice a second)."""
+
+    def __init__(self, proc: subprocess.Popen, log: Path, flag: list[int]):
+        super().__init__(daemon=True)
+        self.proc, self.log, self.flag = proc, log, flag
+        self._stop = threading.Event()
+
+    def run(self) -> None:
+        while not self._stop.wait(0.5):
+            try:
+                size = self.log.stat().st_size
+            except OSError:
+                continue
+            if size > MAX_LOG_BYTES:
+                self.flag.append(size)
+                self.proc.kill()
+                return
+
+    def stop(self) -> None:
+        self._stop.set()
 
 
 @functools.lru_cache(maxsize=8)
 def version(binary: str) -> str:
     """Version string of a LIGGGHTS binary, e.g. ``"3.8.0"``."""
+    import tempfile
+
     try:
-        out = subprocess.run([binary, "-h"], capture_output=True, text=True, timeout=60,
-                             stdin=subprocess.DEVNULL)
+        # in a scratch directory: LIGGGHTS opens its default log file even for -h
+        with tempfile.TemporaryDirectory() as tmp:
+            out = subprocess.run([binary, "-h"], capture_output=True, text=True, timeout=60,
+                                 stdin=subprocess.DEVNULL, cwd=tmp)
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise ConfigError(f"cannot run LIGGGHTS binary {binary!r}: {exc}") from None
     m = _VERSION_RE.search(out.stdout + out.stderr)
@@ -138,10 +168,13 @@ def run_deck(launcher: Launcher, deck: Path, on_mark: Callable[[str], None] | No
     cmd = launcher.command(deck.name, log.name)
     marks: list[str] = []
     output: list[str] = []
+    flooded: list[int] = []
     with subprocess.Popen(cmd, cwd=workdir, env=launcher.env(), stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True,
                           errors="replace", bufsize=1) as proc:
         assert proc.stdout is not None
+        watchdog = _LogWatchdog(proc, log, flooded)
+        watchdog.start()
         for line in proc.stdout:
             line = line.rstrip("\n")
             output.append(line)
@@ -152,6 +185,15 @@ def run_deck(launcher: Launcher, deck: Path, on_mark: Callable[[str], None] | No
                 if line.startswith(MARK + "tap ") and on_mark is not None:
                     on_mark(line)
         rc = proc.wait()
+        watchdog.stop()
+    if flooded:
+        with open(log, "rb") as fh:
+            head = fh.read(4000).decode(errors="replace")
+        log.write_text(head + f"\n[log cut at {flooded[0]} bytes: LIGGGHTS was stopped]\n")
+        raise SimulationError(f"LIGGGHTS wrote more than {MAX_LOG_BYTES} bytes of log and was "
+                              "stopped (a corrupt restart file makes it repeat a warning "
+                              "forever)", stage=stage, tap=tap,
+                              log_excerpt="\n".join(head.splitlines()[-8:]), log_path=str(log))
     last_tap = tap
     for mk in marks:
         if mk.startswith(MARK + "tap "):
@@ -166,6 +208,11 @@ def run_deck(launcher: Launcher, deck: Path, on_mark: Callable[[str], None] | No
         failed = next(m for m in marks if m.startswith(MARK + "ERROR"))[len(MARK):]
     elif not any(m == MARK + "DONE" for m in marks):
         failed = "the deck ended without reaching its end"
+    text = "\n".join(output[-50:])
+    if failed and "Lost atoms" in text:
+        failed += ": beads left the box (a numerical blow-up: lower numerics.dt_fraction)"
+    elif failed and "left the domain" in text:
+        failed += ": the cell mesh left the simulation box"
     if failed:
         raise SimulationError(failed, stage=stage, tap=last_tap,
                               log_excerpt=_excerpt(log, output), log_path=str(log))

@@ -102,10 +102,17 @@ class Protocol:
         if not isinstance(self.stages[0], Prepare):
             raise InputError("stages[0].kind", getattr(self.stages[0], "kind", None),
                              "'prepare' (a protocol starts from a prepared pack)", source)
+        d = self.scene.beads.diameter_m
         for i, st in enumerate(self.stages[1:], start=1):
             if isinstance(st, Prepare):
                 raise InputError(f"stages[{i}].kind", "prepare",
                                  "'compact', 'gentle' or 'reset' after the first stage", source)
+            # the walls must stay inside the box, whose margin below the floor is d/2;
+            # the square wave overshoots its amplitude by the Gibbs ripple (< 18%)
+            if st.amplitude_m > 0.25 * d:
+                raise InputError(f"stages[{i}].amplitude_m", st.amplitude_m,
+                                 f"<= {0.25 * d:g} m (a quarter bead diameter: a larger "
+                                 "motion moves the cell out of the simulation box)", source)
 
     # -- identity ----------------------------------------------------------------------
     def inputs(self) -> dict[str, Any]:
@@ -117,8 +124,15 @@ class Protocol:
         return digest(self.inputs())
 
     def stage_hash(self, index: int) -> str:
-        """Hash of the scene and stages 0..index: equal for protocols sharing that prefix."""
-        return digest({"scene": inputs_only(self.scene),
+        """Hash of what stages 0..index depend on: equal for protocols sharing that prefix.
+
+        The preparation does not tap, so of the vibration only the frequency enters its key
+        (it sets the time step, a whole fraction of the period).
+        """
+        scene = inputs_only(self.scene)
+        if index == 0:
+            scene["vibration"] = {"frequency_hz": self.scene.vibration.frequency_hz}
+        return digest({"scene": scene,
                        "stages": [inputs_only(s) for s in self.stages[: index + 1]]})
 
     def as_dict(self) -> dict[str, Any]:

@@ -12,7 +12,9 @@ segments' states plus the per-tap table) and ``summary.json`` are rewritten atom
 
 from __future__ import annotations
 
+import hashlib
 import os
+import re
 import shutil
 import sys
 import time
@@ -24,6 +26,7 @@ from typing import Any
 
 from taplab.analysis.packing import Window
 from taplab.workflow import deck, ingest, layout, liggghts, stagecache, store
+from taplab.workflow.errors import DataError
 from taplab.workflow.mesh import write_cell
 from taplab.workflow.protocol import Prepare, Protocol, TapStage
 from taplab.workflow.rundir import RunDir
@@ -41,6 +44,29 @@ class RunOptions:
     progress: bool = True
     max_segments: int | None = None  # stop after this many new segments (tests, debugging)
     use_cache: bool = True  # reuse finished stages shared with other runs (stagecache)
+
+
+def file_digest(path: Path) -> dict[str, Any]:
+    """Size and SHA-256 of a file, recorded so that a damaged restart is caught before use."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return {"bytes": path.stat().st_size, "sha256": h.hexdigest()}
+
+
+def check_restart(path: Path) -> None:
+    """Refuse a missing restart file, or one that differs from what its segment recorded."""
+    record = path.parent / RECORD
+    fix = f"delete {record} to recompute the segment that writes it"
+    if not path.is_file():
+        raise DataError(f"restart file {path} is missing: {fix}")
+    if not record.exists():
+        return
+    want = store.read_json(record).get("restart")
+    if want and file_digest(path) != want:
+        raise DataError(f"restart file {path} is damaged (its size or checksum differs from "
+                        f"when it was written): {fix}")
 
 
 class _Progress:
@@ -176,7 +202,8 @@ class Runner:
         return taps_done + local, restart
 
     def _segment(self, seg: Path, render: Callable[[], str], stage_index: int, kind: str,
-                 stage: TapStage | None, progress: _Progress) -> dict[str, Any] | None:
+                 stage: TapStage | None, progress: _Progress,
+                 first_tap: int | None = None) -> dict[str, Any] | None:
         record_path = seg / RECORD
         if record_path.exists():
             rec = store.read_json(record_path)
@@ -188,13 +215,16 @@ class Runner:
             return None
         self._clean(seg)
         deck_text = render()
+        restart = re.search(r"^read_restart\s+(\S+)", deck_text, re.M)
+        if restart:
+            check_restart((seg / restart.group(1)).resolve())
         (seg / "deck.in").write_text(deck_text)
         write_cell(self.proto.scene, self.geometry.wall_height, seg / "cell.stl")
         (seg / deck.DUMP_DIR).mkdir(exist_ok=True)
         t0 = time.perf_counter()
         result = liggghts.run_deck(self.launcher, seg / "deck.in",
                                    on_mark=lambda _line: progress.tap(1) if stage else None,
-                                   stage=f"{stage_index:02d}-{kind}")
+                                   stage=f"{stage_index:02d}-{kind}", tap=first_tap)
         t1 = time.perf_counter()
         facts = ingest.ingest_segment(seg, self.window, kind, self.dt,
                                       keep_dumps=self.options.keep_dumps)
@@ -202,7 +232,8 @@ class Runner:
         taps = [self._tap_record(liggghts.parse_tap_mark(m), kind, stage_index, stage, facts)
                 for m in result.marks if m.startswith(liggghts.MARK + "tap ")]
         rec = {"taps": taps, "liggghts_s": t1 - t0, "ingest_s": t2 - t1,
-               "np": self.launcher.np, "states": os.path.exists(seg / "states.h5")}
+               "np": self.launcher.np, "states": os.path.exists(seg / "states.h5"),
+               "restart": file_digest(seg / "end.restart")}
         store.write_json_atomic(record_path, rec)
         self._new_segments += 1
         self._absorb(seg, rec)

@@ -183,8 +183,12 @@ class Vibration:
                                source="paper: 1 kHz")
     cycles: int = spec(3, lo=1, hi=100_000, doc="cycles per tap (paper: 100, i.e. 100 ms)",
                        source="scaled; benchmarks/bench_dem_knobs.py")
-    harmonics: int = spec(5, lo=1, hi=30, doc="odd harmonics kept in the square wave (its "
-                          "peak acceleration is set by them: the piezo's bandwidth)")
+    harmonics: int = spec(1, lo=1, hi=30, doc="odd harmonics kept in the square wave (its "
+                          "peak acceleration is set by them: the piezo's bandwidth). 1 keeps "
+                          "the fundamental, 4A/pi: Gamma = 0.26 at 50 nm, 1.54 at 300 nm",
+                          source="measured: with 3 or 5 harmonics (Gamma 2.0 / 5.6 at 50 nm) "
+                          "the 50 nm taps compact the pack and slide ~all contacts, unlike "
+                          "the paper's gentle taps; see README")
 
     def validate(self, path: str, source: str | None) -> None:
         return None
