@@ -7,7 +7,7 @@ APT_PKGS := liggghts openmpi-bin libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6
 STAMP_APT := $(VENV)/.apt-done
 STAMP_PIP := $(VENV)/.pip-done
 DEMO_OUT ?= demo-run
-NP ?= 1
+NP ?= $(shell nproc 2>/dev/null | awk '{print ($$1 > 1) ? 2 : 1}')
 
 .PHONY: setup demo test lint bench clean
 
@@ -32,9 +32,10 @@ $(STAMP_PIP): $(STAMP_APT) pyproject.toml
 
 demo: setup
 	$(BIN)/taplab run default --out $(DEMO_OUT) --np $(NP)
-	$(BIN)/taplab analyze $(DEMO_OUT) || true
-	$(BIN)/taplab report $(DEMO_OUT) || true
-	@echo "demo finished: see $(DEMO_OUT)/summary.json and $(DEMO_OUT)/figures/"
+	$(BIN)/taplab analyze $(DEMO_OUT)
+	$(BIN)/taplab fit $(DEMO_OUT)
+	$(BIN)/taplab report $(DEMO_OUT)
+	@echo "demo finished: $(DEMO_OUT)/report.html, $(DEMO_OUT)/summary.json, $(DEMO_OUT)/figures/"
 
 test: setup
 	$(BIN)/ruff check workflow analysis tests benchmarks
