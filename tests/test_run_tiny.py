@@ -122,3 +122,26 @@ def test_strong_taps_compact_a_loose_pack_more_than_gentle_ones(tmp_path, monkey
     assert (tmp_path / "cache").is_dir()
     assert gain["compact"] > 1e-3
     assert gain["compact"] > 5 * gain["gentle"]
+
+
+def test_overburden_on_the_top_layer_is_carried_by_the_walls(tmp_path, monkeypatch):
+    """With a lid pressure P the walls carry the buoyant weight plus P Lx Ly.
+
+    At rest nothing else can hold the load; 1% covers residual motion (measured 1e-4).
+    """
+    from taplab.workflow.runner import RunOptions, Runner
+
+    monkeypatch.setenv("TAPLAB_CACHE", "off")
+    doc = {"scene": {"cell": {"window_x_diameters": 5.0, "window_y_diameters": 5.0,
+                              "fill_height_diameters": 5.0, "lid_pressure_pa": 180.0},
+                     "vibration": {"cycles": 1}, "relaxation": {"max_s": 3e-3}},
+           "stages": [{"kind": "prepare"}, {"kind": "gentle", "taps": 1}]}
+    proto = protocol.from_dict(doc)
+    s = Runner(proto, tmp_path / "r", RunOptions(progress=False)).run()
+    with h5py.File(tmp_path / "r" / "run.h5") as h5:
+        r = h5["states/000000/particles/radius"][()]
+    weight = float(np.sum(proto.scene.beads.density_kg_m3 * 4 / 3 * math.pi * r**3))
+    lx, ly = proto.scene.cell.window(proto.scene.beads)
+    load = weight * proto.scene.gravity + 180.0 * lx * ly
+    assert s["initial"]["wall_load_N"] == pytest.approx(load, rel=0.01)
+    assert s["taps"][-1]["wall_load_N"] == pytest.approx(load, rel=0.01)

@@ -157,6 +157,9 @@ def _common(proto: Protocol, stage_index: int, np_ranks: int, contacts: bool) ->
         "pair_keywords": " ".join(PAIR_KEYWORDS), "wall_keywords": " ".join(WALL_KEYWORDS),
         "steps_per_period": nper,
         "n_particles": n, "restart_out": "end.restart",
+        "lid_force": scene.cell.lid_pressure_pa * scene.cell.window(b)[0]
+        * scene.cell.window(b)[1],
+        "lid_layer": scene.cell.lid_layer_diameters * b.diameter_m,
     }
 
 

@@ -135,9 +135,13 @@ class Cell:
                            "count is derived from the fill height (a loose pack)")
     n_particles: int = spec(0, lo=0, hi=100_000_000,
                             doc="bead count; 0 derives it from fill height and fill_phi")
-    lid_pressure_pa: float = spec(0.0, "Pa", lo=0.0, hi=1e5, doc="overburden carried by a "
-                                  "servo lid on the pack; 0 = free surface. The wet pile above "
-                                  "the probe depth weighs ~180 Pa before wall friction")
+    lid_pressure_pa: float = spec(0.0, "Pa", lo=0.0, hi=1e4, doc="overburden of the pile "
+                                  "above the window, carried by the beads of its top layer "
+                                  "(top lid_layer_diameters) as a shared downward force; 0 = "
+                                  "free surface. The wet pile above the probe depth weighs "
+                                  "~180 Pa before wall friction")
+    lid_layer_diameters: float = spec(1.5, lo=0.5, hi=10.0, doc="thickness of the top layer "
+                                      "that carries the overburden")
 
     def validate(self, path: str, source: str | None) -> None:
         return None
