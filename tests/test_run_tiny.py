@@ -129,7 +129,7 @@ def test_overburden_on_the_top_layer_is_carried_by_the_walls(tmp_path, monkeypat
 
     At rest nothing else can hold the load; 1% covers residual motion (measured 1e-4).
     """
-    from taplab.workflow.runner import RunOptions, Runner
+    from taplab.workflow.runner import Runner, RunOptions
 
     monkeypatch.setenv("TAPLAB_CACHE", "off")
     doc = {"scene": {"cell": {"window_x_diameters": 5.0, "window_y_diameters": 5.0,
