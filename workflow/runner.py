@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from taplab.analysis.packing import Window
-from taplab.workflow import deck, ingest, layout, liggghts, stagecache, store
+from taplab.workflow import deck, diskspace, ingest, layout, liggghts, stagecache, store
 from taplab.workflow.errors import DataError
 from taplab.workflow.mesh import write_cell
 from taplab.workflow.protocol import Prepare, Protocol, TapStage
@@ -131,6 +131,7 @@ class Runner:
             old = self._read_summary()
             if old and old.get("status") == "complete":
                 return old
+            diskspace.check(self.proto, self.layout.root, self.options.keep_dumps)
             planned = sum(s.taps for s in self.proto.stages if isinstance(s, TapStage))
             progress = _Progress(planned, self.options.progress)
             try:
