@@ -517,8 +517,12 @@ def _write_taps_table(h5, per_tap) -> None:
     by_tap = {r["tap"]: r for r in per_tap}
     F = np.array([by_tap[i]["F"] if i in by_tap else np.nan for i in index])
     n = np.array([by_tap[i]["summary"]["n_before"] if i in by_tap else np.nan for i in index])
+    Y = np.array([by_tap[i]["summary"]["yielded_fraction"] if i in by_tap else np.nan
+                  for i in index])
     store.put(h5["taps"], "sliding_fraction", F, "1",
               "(lost + created + slid) / contacts before the tap")
+    store.put(h5["taps"], "yielded_fraction", Y, "1",
+              "(lost + slid) / contacts before the tap: the trap model's F")
     store.put(h5["taps"], "n_contacts", n, "1", "contacts before the tap")
 
 

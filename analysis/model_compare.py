@@ -554,8 +554,10 @@ def _first(group, names):
 def contacts_from_run(h5, taps: dict, stage: str) -> tuple[DEMContacts | None, list[str]]:
     """Collect the model inputs of the probing stage from an open ``run.h5``.
 
-    ``F`` per tap is ``/taps/sliding_fraction`` of the stage's taps (``t_w`` = gentle taps
-    before it), counted on ``/taps/n_contacts`` contacts when recorded, else on the mean
+    ``F`` per tap is ``/taps/yielded_fraction`` (lost + slid over the contacts before the
+    tap: the model's F, whose contacts are renewed, not created), else
+    ``/taps/sliding_fraction``, of the stage's taps (``t_w`` = gentle taps before it),
+    counted on ``/taps/n_contacts`` contacts when recorded, else on the mean
     number of pair contacts of the kept states. The per-depth statistics are read from
     ``/analysis/yields`` (``depth_edges``, ``n_in_bin``, ``n_yielded``, ``rho_rej``,
     ``rho_initial``, ``rej_ratio``) and the force histograms from ``/analysis/forces``
@@ -563,18 +565,19 @@ def contacts_from_run(h5, taps: dict, stage: str) -> tuple[DEMContacts | None, l
     ``/analysis``; what is missing is reported in the returned messages.
     """
     msgs: list[str] = []
-    if "sliding_fraction" not in taps or "index" not in taps or "stage" not in taps:
+    column = "yielded_fraction" if "yielded_fraction" in taps else "sliding_fraction"
+    if column not in taps or "index" not in taps or "stage" not in taps:
         return None, ["/taps/sliding_fraction missing: run `taplab analyze` first"]
     st = np.asarray(taps["stage"]) == stage
     idx = np.asarray(taps["index"], dtype=float)[st]
-    F = np.asarray(taps["sliding_fraction"], dtype=float)[st]
+    F = np.asarray(taps[column], dtype=float)[st]
     order = np.argsort(idx)
     idx, F = idx[order], F[order]
     tw = idx - idx[0]
     ok = np.isfinite(F)
     over = int(np.sum(F[ok] > 1))
     if over:
-        msgs.append(f"sliding_fraction > 1 in {over} taps of stage {stage!r} (max "
+        msgs.append(f"{column} > 1 in {over} taps of stage {stage!r} (max "
                     f"{np.nanmax(F):.3g}): clipped to 1; the yield count of those taps "
                     "exceeds the contacts it was normalised by")
         F = np.where(np.isfinite(F), np.minimum(F, 1.0), F)
