@@ -1,0 +1,171 @@
+"""One against two MPI ranks on a tall column: speed-up, processors grid, and agreement.
+
+Run:  .venv/bin/python benchmarks/bench_mpi.py [--quick] [--height 20] [--no-bad-grid]
+
+The same protocol (a prepared pack shared by all runs, ``--compact`` strong taps, ``--gentle``
+gentle taps with every rest state kept) runs on
+
+  np=1                      one rank
+  np=2 grid 1 1 *           two ranks split along the tall axis (taplab's 'auto' grid)
+  np=2 grid 2 1 1           two ranks split across x (a poor grid for a tall thin column)
+
+LIGGGHTS on 1 and 2 ranks differs in the 5th digit, and a granular pack amplifies that, so the
+runs are not expected to be identical: the observables (phi after the compaction, coordination,
+the yield fraction F and the median non-affine displacement per gentle tap) must agree within
+their statistical error (the spread over the gentle taps). Each difference is printed in units
+of its combined standard error; |z| < 2 is agreement.
+
+The cost per particle-step (LIGGGHTS seconds / (beads x steps)) measured here feeds the cost
+projection of benchmarks/cluster/README.md. Writes benchmarks/out/mpi.json and mpi.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+OUT = HERE / "out"
+
+
+def _sem(x) -> float:
+    import numpy as np
+
+    x = np.asarray(x, float)
+    return float(np.std(x, ddof=1) / math.sqrt(len(x))) if len(x) > 1 else float("nan")
+
+
+def main(argv: list[str] | None = None) -> int:
+    import numpy as np
+    from bench_dem_knobs import BASE_SCENE, observables, protocol_doc, seed_preparation, stage_time
+    from taplab.workflow import protocol
+    from taplab.workflow.runner import Runner, RunOptions
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="height 12 d, 3 strong + 5 gentle taps")
+    ap.add_argument("--height", type=float, default=None,
+                    help="fill height in bead diameters (default 20, quick 12)")
+    ap.add_argument("--width", type=float, default=6.0, help="window width and thickness (d)")
+    ap.add_argument("--compact", type=int, default=None, help="strong taps (default 4)")
+    ap.add_argument("--gentle", type=int, default=None, help="gentle taps (default 10)")
+    ap.add_argument("--no-bad-grid", action="store_true", help="skip the 2 1 1 grid run")
+    ap.add_argument("--work", default=None, help="keep run directories here (default: temp)")
+    ap.add_argument("--out", default=str(OUT), help="where the JSON and PNG go")
+    args = ap.parse_args(argv)
+    height = args.height or (12.0 if args.quick else 20.0)
+    compact = args.compact or (3 if args.quick else 4)
+    gentle = args.gentle or (5 if args.quick else 10)
+    work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="taplab-mpi-"))
+    work.mkdir(parents=True, exist_ok=True)
+    cache = work / "cache"
+    os.environ["TAPLAB_CACHE"] = str(cache)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    scene = copy.deepcopy(BASE_SCENE)
+    scene["cell"].update(window_x_diameters=args.width, window_y_diameters=args.width,
+                         fill_height_diameters=height)
+    base_doc = protocol_doc(scene, compact, gentle)
+    base = protocol.from_dict(base_doc)
+    runs = [("np=1", 1, "auto"), ("np=2 grid 1 1 *", 2, "auto")]
+    if not args.no_bad_grid:
+        runs.append(("np=2 grid 2 1 1", 2, "2 1 1"))
+    res = {}
+    for label, np_ranks, grid in runs:
+        doc = copy.deepcopy(base_doc)
+        doc["scene"]["numerics"] = {**doc["scene"]["numerics"], "processors": grid}
+        proto = protocol.from_dict(doc)
+        # one prepared pack for all (on one rank): the comparison is of the taps
+        seed_preparation(proto, base, cache, work, 1)
+        root = work / label.replace(" ", "_").replace("*", "s")
+        t0 = time.perf_counter()
+        summary = Runner(proto, root, RunOptions(np=np_ranks, progress=False)).run()
+        wall = time.perf_counter() - t0
+        obs = observables(root)
+        taps = [t for t in summary["taps"] if t["stage"] in ("compact", "gentle")]
+        steps = sum(t["steps"] for t in taps)
+        lig = stage_time(root)
+        gentle_phi = [t["phi_bulk"] for t in summary["taps"] if t["stage"] == "gentle"]
+        res[label] = {**obs, "np": np_ranks, "grid": grid, "wall_s": wall, "liggghts_s": lig,
+                      "steps": steps, "phi_gentle": gentle_phi,
+                      "s_per_particle_step": lig / (obs["n_particles"] * steps),
+                      "particle_steps_per_s": obs["n_particles"] * steps / lig}
+        print(f"  ran {label:<18} {wall:7.1f} s", file=sys.stderr, flush=True)
+
+    ref = res["np=1"]
+    rows = []
+    for label, r in res.items():
+        zF = (np.mean(r["F"]) - np.mean(ref["F"])) / math.hypot(_sem(r["F"]), _sem(ref["F"]))
+        zdr = (np.median(r["dr"]) - np.median(ref["dr"])) / math.hypot(
+            1.2533 * _sem(r["dr"]), 1.2533 * _sem(ref["dr"]))  # sem of a median ~1.25 x mean's
+        sphi = math.hypot(_sem(r["phi_gentle"]), _sem(ref["phi_gentle"]))
+        zphi = (np.mean(r["phi_gentle"]) - np.mean(ref["phi_gentle"])) / sphi
+        rows.append({"label": label, "np": r["np"], "grid": r["grid"],
+                     "n_particles": r["n_particles"], "liggghts_s": r["liggghts_s"],
+                     "wall_s": r["wall_s"], "speedup": ref["liggghts_s"] / r["liggghts_s"],
+                     "particle_steps_per_s": r["particle_steps_per_s"],
+                     "s_per_particle_step": r["s_per_particle_step"],
+                     "phi_compacted": r["phi"], "phi_gentle_mean": float(np.mean(r["phi_gentle"])),
+                     "z_phi": zphi if label != "np=1" else 0.0, "Z": r["Z"],
+                     "F": float(np.mean(r["F"])), "F_sem": _sem(r["F"]),
+                     "z_F": zF if label != "np=1" else 0.0,
+                     "dr_nm": float(np.median(r["dr"]) * 1e9),
+                     "z_dr": zdr if label != "np=1" else 0.0})
+    head = (f"{'run':<18}{'N':>6}{'LIGGGHTS s':>11}{'speed-up':>9}{'Mpart-step/s':>13}"
+            f"{'phi_c':>8}{'phi_g':>8}{'z_phi':>7}{'Z':>6}{'F':>8}{'+-':>7}{'z_F':>6}"
+            f"{'dr nm':>7}{'z_dr':>6}")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['label']:<18}{r['n_particles']:>6}{r['liggghts_s']:>11.1f}{r['speedup']:>9.2f}"
+              f"{r['particle_steps_per_s'] / 1e6:>13.2f}{r['phi_compacted']:>8.4f}"
+              f"{r['phi_gentle_mean']:>8.4f}{r['z_phi']:>7.2f}{r['Z']:>6.2f}{r['F']:>8.4f}"
+              f"{r['F_sem']:>7.4f}{r['z_F']:>6.2f}{r['dr_nm']:>7.2f}{r['z_dr']:>6.2f}")
+    agree = all(abs(r[k]) < 2.0 for r in rows for k in ("z_F", "z_dr", "z_phi")
+                if math.isfinite(r[k]))
+    print(f"observables agree within 2 standard errors: {agree}")
+    name = "mpi_quick" if args.quick else "mpi"
+    with open(out / f"{name}.json", "w") as fh:
+        json.dump({"meta": {"scene": scene, "compact_taps": compact, "gentle_taps": gentle,
+                            "load_average": os.getloadavg(), "agree": agree}, "rows": rows},
+                  fh, indent=1, default=float)
+    _plot(rows, res, out / f"{name}.png")
+    print(f"wrote {out / (name + '.json')} and {out / (name + '.png')}")
+    if not args.work:
+        shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+def _plot(rows, res, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    a1.bar([r["label"] for r in rows], [r["particle_steps_per_s"] / 1e6 for r in rows])
+    a1.set_ylabel("throughput (10^6 particle-steps / s)")
+    a1.set_title("LIGGGHTS throughput by ranks and grid")
+    for label, r in res.items():
+        a2.plot(np.arange(1, len(r["F"]) + 1), r["F"], "o-", label=label)
+    a2.set_xlabel("gentle tap")
+    a2.set_ylabel("yield fraction F per tap")
+    a2.set_title("Yield fraction: 1 vs 2 ranks")
+    a2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
