@@ -65,7 +65,8 @@ def allowed_text(meta: Mapping[str, Any]) -> str:
 
 def _check_range(path: str, value: float, meta: Mapping[str, Any], source: str | None) -> None:
     lo, hi = meta.get("lo"), meta.get("hi")
-    bad = not math.isfinite(value)
+    # TOML integers are unbounded: math.isfinite would overflow on one beyond 1e308
+    bad = isinstance(value, float) and not math.isfinite(value)
     if lo is not None:
         bad |= value <= lo if meta.get("lo_open") else value < lo
     if hi is not None:
@@ -114,7 +115,10 @@ def coerce(path: str, value: Any, tp: Any, meta: Mapping[str, Any], source: str 
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise InputError(path, value, "a number " + allowed_text(meta), source)
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise InputError(path, value, "a number " + allowed_text(meta), source) from None
         _check_range(path, value, meta, source)
         return value
     if tp is str:
@@ -148,7 +152,7 @@ def load(cls: type[T], data: Any, path: str = "", source: str | None = None) -> 
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        where = f"{path}.{unknown[0]}" if path else unknown[0]
+        where = f"{path}.{unknown[0]}" if path else (unknown[0] or '""')
         raise InputError(where, data[unknown[0]],
                          "no such key; known keys: " + ", ".join(sorted(fields)), source)
     kwargs = {}

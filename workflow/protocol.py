@@ -223,6 +223,10 @@ def variants(data: Any, source: str | None = None) -> list[tuple[str, Protocol]]
         doc = copy.deepcopy(base)
         _set_path(doc, path, v, source)
         label = f"{path.rsplit('.', 1)[-1]}={v}"
+        if "/" in label or any(ord(c) < 32 or ord(c) == 127 for c in label):
+            # each variant runs in OUT/LABEL
+            raise InputError(f"sweep.{path}", v, "values whose text has no '/' or control "
+                             "characters (each one names a directory)", source)
         proto = from_dict(doc, source)
         out.append((label, dataclasses.replace(proto, name=f"{proto.name}[{label}]")))
     return out
@@ -242,7 +246,7 @@ def from_dict(data: Any, source: str | None = None) -> Protocol:
     rest = {k: v for k, v in data.items() if k != "stages"}
     unknown = sorted(set(rest) - {"name", "description", "scene"})
     if unknown:
-        raise InputError(unknown[0], rest[unknown[0]],
+        raise InputError(unknown[0] or '""', rest[unknown[0]],
                          "no such key; known keys: description, name, scene, stages", source)
     scene = load(Scene, rest.get("scene", {}), "scene", source)
     name = rest.get("name", "unnamed")
@@ -250,6 +254,9 @@ def from_dict(data: Any, source: str | None = None) -> Protocol:
     for key, val in (("name", name), ("description", desc)):
         if not isinstance(val, str):
             raise InputError(key, val, "a string", source)
+    # the name becomes a directory name (runs/NAME-HASH): no separator, no control character
+    if "/" in name or any(ord(c) < 32 or ord(c) == 127 for c in name):
+        raise InputError("name", name, "a string without '/' or control characters", source)
     proto = Protocol(name=name, description=desc, scene=scene, stages=stages)
     proto.validate("", source)
     return proto

@@ -59,7 +59,11 @@ def parse(text: str, n_taps: int, field: str = "schedule", source: str | None = 
             taps = set()
             if n_taps:
                 m = max(2, math.ceil(n * math.log10(max(n_taps, 2))) + 1)
-                for i in range(m):
+                if m - 1 >= n_taps * math.log(max(n_taps, 2)):
+                    # points closer than one tap everywhere (their spacing is at most
+                    # n_taps ln(n_taps) / (m - 1)): every tap, without a loop of m steps
+                    taps = set(range(1, n_taps + 1))
+                for i in range(m if not taps else 0):
                     taps.add(round(10 ** (math.log10(n_taps) * i / (m - 1))))
                 taps |= {1, n_taps}
         elif kind == "list":
