@@ -1,0 +1,120 @@
+"""Blow-up detection during taps: an oversized step trips the kinetic-energy check, and a
+kept contact state whose overlaps exceed the limit stops the run.
+
+The lost-atoms path (an oversized step in the preparation) is tested in test_failures.py.
+Here the pack is prepared at a safe step and the *tap* stage runs with the oversized one, so
+the failure happens where a user's scaled protocol would meet it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+
+import pytest
+from taplab.workflow import protocol, stagecache
+from taplab.workflow.errors import SimulationError
+from taplab.workflow.ingest import ingest_segment
+from taplab.workflow.runner import Runner, RunOptions
+
+pytestmark = pytest.mark.liggghts
+
+# 50 kHz makes a vibration period ~6 steps at 2-3 Rayleigh times, and a 20 µs relaxation
+# check interval ~5 steps: the kinetic energy is tested often enough to catch the exponential
+# growth before beads leave the box (at 1 kHz the first check comes after ~300 steps, when
+# LIGGGHTS has already lost atoms: that path is test_failures.py's).
+FREQ = 50e3
+
+
+def _doc(dt_fraction: float, force: bool) -> dict:
+    return {"scene": {
+        "cell": {"window_x_diameters": 5.0, "window_y_diameters": 5.0,
+                 "fill_height_diameters": 4.0},
+        "vibration": {"cycles": 20, "frequency_hz": FREQ},
+        "relaxation": {"max_s": 1e-3, "check_interval_s": 2e-5},
+        "numerics": {"dt_fraction": dt_fraction, "force_dt": force}},
+        # strong-tap peak acceleration of the 1 kHz protocols (a = A w^2 kept)
+        "stages": [{"kind": "prepare"},
+                   {"kind": "compact", "amplitude_m": 3e-7 * (1e3 / FREQ) ** 2, "taps": 2,
+                    "keep_contacts": "all"}]}
+
+
+@pytest.fixture(scope="module")
+def safe_pack(tmp_path_factory):
+    """(cache, safe protocol): the pack prepared at 0.15 t_R, in a private stage cache."""
+    root = tmp_path_factory.mktemp("stability")
+    cache = root / "cache"
+    safe = protocol.from_dict(_doc(0.15, False))
+    mp = pytest.MonkeyPatch()
+    mp.setenv("TAPLAB_CACHE", str(cache))
+    try:
+        Runner(dataclasses.replace(safe, stages=safe.stages[:1]), root / "prep",
+               RunOptions(progress=False)).run()
+    finally:
+        mp.undo()
+    return cache, safe
+
+
+def _with_pack(cache, safe, proto) -> None:
+    """File the safe preparation under ``proto``'s preparation key (the step enters the key)."""
+    stagecache.store(cache, proto.stage_hash(0), cache / safe.stage_hash(0))
+
+
+def test_oversized_step_in_taps_trips_the_kinetic_energy_check(safe_pack, tmp_path,
+                                                               monkeypatch):
+    cache, safe = safe_pack
+    monkeypatch.setenv("TAPLAB_CACHE", str(cache))
+    # 3 x 0.95 (the step is shortened to whole steps per period): ~2.85 Rayleigh times, far
+    # beyond the explicit integrator's limit; the run is refused unless force_dt is set
+    bad = protocol.from_dict(_doc(3.0, True))
+    assert bad.scene.derived()["dt_over_rayleigh"] > 2.0
+    _with_pack(cache, safe, bad)
+    with pytest.raises(SimulationError) as err:
+        Runner(bad, tmp_path / "bad", RunOptions(progress=False)).run()
+    text = str(err.value)
+    assert "BLOWUP kinetic energy" in text and "dt_fraction" in text
+    assert "01-compact" in text and "tap 1" in text
+    # the threshold was exceeded by orders of magnitude, not marginally: a healthy tap's
+    # kinetic energy is ~1e-16 J against a threshold of ~3e-10 J
+    ke, limit = _ke_and_limit(text)
+    assert ke > 10 * limit
+
+
+def _ke_and_limit(text: str) -> tuple[float, float]:
+    after = text.split("BLOWUP kinetic energy ", 1)[1]
+    ke, rest = after.split(" J above ", 1)
+    return float(ke), float(rest.split(" J", 1)[0])
+
+
+def test_safe_step_keeps_hertz_overlaps_and_the_overlap_limit_stops_the_run(safe_pack,
+                                                                              tmp_path,
+                                                                              monkeypatch):
+    cache, safe = safe_pack
+    monkeypatch.setenv("TAPLAB_CACHE", str(cache))
+    root = tmp_path / "ok"
+    summary = Runner(safe, root, RunOptions(progress=False, keep_dumps=True)).run()
+    assert summary["status"] == "complete"
+    seg = root / "stages" / "01-compact" / "seg0000"
+    shutil.copytree(seg, tmp_path / "seg")
+    facts = ingest_segment(tmp_path / "seg", _window(safe), "compact", summary["timestep_s"],
+                           keep_dumps=True)
+    worst = max(f["max_overlap_ratio"] for f in facts.values() if "max_overlap_ratio" in f)
+    # Hertz, delta = (9 F^2 / (16 R* E*^2))^(1/3), at E = 10 MPa under a few bead weights
+    # (F ~ 5 m g' ~ 3.5e-9 N, R* = d/4) gives delta / r ~ 3e-4 (measured 2.2e-4): a decade
+    # either way allows for the load spread of a 4 d pile and stays far below the 5% limit,
+    # which only a blown-up or far too soft pack reaches
+    assert 3e-5 < worst < 3e-3
+    # the same rest states with a limit below their largest overlap: the run is stopped,
+    # naming the stage, the tap and the measured ratio
+    with pytest.raises(SimulationError, match=r"largest bead overlap is .* of a radius") as err:
+        ingest_segment(tmp_path / "seg", _window(safe), "compact", summary["timestep_s"],
+                       max_overlap_ratio=0.5 * worst, keep_dumps=True)
+    assert "compact" in str(err.value)
+
+
+def _window(proto):
+    from taplab.analysis.packing import Window
+
+    scene = proto.scene
+    lx, ly = scene.cell.window(scene.beads)
+    return Window(lx, ly, scene.cell.periodic_x, scene.cell.periodic_y)
