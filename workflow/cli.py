@@ -63,7 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``taplab`` command; returns the process exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse has printed usage and the offending option
+        return exc.code if isinstance(exc.code, int) else 2
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
@@ -74,6 +77,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.exit_code
     except BrokenPipeError:  # output piped into head & co.
         return 0
+    except OSError as exc:
+        # a path given on the command line that cannot be read or written (a directory
+        # for a file, a full disk, no permission): name it, no traceback
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"taplab {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"taplab {args.command}: interrupted; finished stages are kept", file=sys.stderr)
         return 130

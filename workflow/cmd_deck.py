@@ -20,7 +20,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from taplab.workflow import protocol, render_all, store
+    from taplab.workflow.errors import InputError
 
+    if args.np < 1:
+        raise InputError("--np", args.np, "an integer >= 1")
     for label, proto in protocol.read_variants(args.protocol):
         out = args.out / label if label else args.out
         files = render_all.render(proto, np_ranks=args.np)

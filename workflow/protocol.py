@@ -290,6 +290,9 @@ def _load_toml(name_or_path: str) -> tuple[dict[str, Any], str]:
         raise InputError("<toml>", str(path), f"valid TOML ({exc})", str(path)) from None
     except UnicodeDecodeError:
         raise InputError("<toml>", str(path), "a UTF-8 text file", str(path)) from None
+    except OSError as exc:  # a directory, no permission
+        raise InputError("<toml>", str(path), f"a readable file ({exc.strerror})",
+                         str(path)) from None
 
 
 def read_variants(name_or_path: str) -> list[tuple[str, Protocol]]:
