@@ -320,3 +320,22 @@ def test_cli_bad_paths_and_missing_arguments(tmp_path, capsys, argv):
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     rc, err = _cli(argv, capsys)
     assert rc == 2 and "Traceback" not in err and "error:" in err.strip().splitlines()[-1]
+
+
+def test_liggghts_of_another_version_or_not_liggghts_is_refused(tmp_path, capsys):
+    # stand-ins print a banner like the real binary's; the real 3.8 cannot be another version
+    old = tmp_path / "liggghts-3.7"
+    old.write_text("#!/bin/sh\necho 'LIGGGHTS (Version LIGGGHTS-PUBLIC 3.7.0, compiled "
+                   "2017-09-12)'\n")
+    other = tmp_path / "lammps"
+    other.write_text("#!/bin/sh\necho 'LAMMPS (2 Aug 2023)'\n")
+    for exe in (old, other):
+        exe.chmod(0o755)
+    out = tmp_path / "r"
+    rc, err = _cli(["run", "tiny", "--out", str(out), "--quiet", "--liggghts", str(old)],
+                   capsys)
+    assert rc == 2 and "LIGGGHTS 3.7.0" in err and "not supported" in err and "3.8" in err
+    rc, err = _cli(["run", "tiny", "--out", str(out), "--quiet", "--liggghts", str(other)],
+                   capsys)
+    assert rc == 2 and "does not look like LIGGGHTS" in err and "Traceback" not in err
+    assert not out.exists()  # refused before the run directory is touched
