@@ -30,6 +30,13 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(skip)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _private_stage_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Tests never read or fill the user's stage cache."""
+    if "TAPLAB_CACHE" not in os.environ:
+        os.environ["TAPLAB_CACHE"] = str(tmp_path_factory.mktemp("stage-cache"))
+
+
 @pytest.fixture(scope="session")
 def liggghts_bin() -> str:
     exe = _liggghts()

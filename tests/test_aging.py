@@ -195,9 +195,10 @@ def test_real_tiny_run_gentle_taps(tiny_run, capsys):
     assert np.all((rows["g"] >= 0) & (rows["g"] <= 1))
     # Gentle taps must not rearrange the pack: one bead changing neighbours moves ~1 d, which
     # over the ~30 probe beads alone gives an rms of >= d/sqrt(30) ~ 0.18 d; a wrap missed by
-    # the minimum image would give ~5 d / sqrt(30). 0.05 d lies well below both and above the
-    # ~0.01 d seen on this run.
-    assert np.all(np.sqrt(rows["msd"]) < 0.05 * 45e-6)
+    # the minimum image would give ~5 d / sqrt(30). 0.1 d lies below both; the median bead
+    # moves ~0.0005 d, but a loose 5-diameter pile has rattlers still rolling when the
+    # relaxation cap ends a tap (up to 0.2 d each), which alone gives up to ~0.05 d rms.
+    assert np.all(np.sqrt(rows["msd"]) < 0.1 * 45e-6)
     assert np.all(rows["msd"] > 0)
     # 4 kept states in the probing stage: the fit refuses with the count it needs.
     assert main(["fit", str(tiny_run), "--no-figures"]) == 2

@@ -17,6 +17,19 @@ from pathlib import Path
 COMPLETE = "COMPLETE"
 
 
+def code_key() -> str:
+    """Digest of the deck templates: a cached stage is only reused by the same decks."""
+    import hashlib
+    from importlib import resources
+
+    h = hashlib.sha256()
+    root = resources.files("taplab.inputs") / "templates"
+    for p in sorted(root.iterdir(), key=lambda p: p.name):
+        if p.name.endswith(".j2"):
+            h.update(p.name.encode() + b"\0" + p.read_bytes())
+    return h.hexdigest()[:8]
+
+
 def cache_root() -> Path | None:
     """The stage cache directory, or ``None`` when disabled."""
     env = os.environ.get("TAPLAB_CACHE")
@@ -40,7 +53,7 @@ def fetch(root: Path | None, key: str, stage_dir: Path) -> bool:
     """Put the cached stage ``key`` at ``stage_dir`` if the cache has it; True if it did."""
     if root is None:
         return False
-    src = root / key
+    src = root / f"{key}-{code_key()}"
     if not (src / COMPLETE).exists():
         return False
     if stage_dir.exists():
@@ -53,7 +66,10 @@ def fetch(root: Path | None, key: str, stage_dir: Path) -> bool:
 
 def store(root: Path | None, key: str, stage_dir: Path) -> None:
     """Copy a finished stage into the cache (atomically: a temporary name, then rename)."""
-    if root is None or (root / key / COMPLETE).exists():
+    if root is None:
+        return
+    key = f"{key}-{code_key()}"
+    if (root / key / COMPLETE).exists():
         return
     root.mkdir(parents=True, exist_ok=True)
     tmp = root / f".{key}.{os.getpid()}.part"
