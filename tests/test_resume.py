@@ -194,3 +194,33 @@ def test_kill_during_writes_leaves_a_complete_version(tmp_path):
         assert s["version"] in (k, k - 1)
         versions.append(k)
     assert max(versions) > 0  # the kills did land in the middle of the loop
+
+
+def test_lock_taken_on_a_file_its_last_holder_removed_still_excludes(tmp_path, monkeypatch):
+    """The holder before us unlinks the lock file between our open() and our flock().
+
+    A lock on that orphaned file would exclude nobody: a third process creates a new file
+    and runs too. The interleaving is forced by unlinking inside the first flock call.
+    """
+    import fcntl
+
+    from taplab.workflow import rundir
+    from taplab.workflow.errors import ConfigError
+
+    proto = protocol.from_dict({"stages": [{"kind": "prepare"}]})
+    first = rundir.RunDir(tmp_path / "run", proto)
+    real_flock, calls = fcntl.flock, []
+
+    def flock(fd, op):
+        if op & fcntl.LOCK_EX and not calls:
+            calls.append(op)
+            first.layout.lock.unlink()  # the previous holder finishing, just now
+        return real_flock(fd, op)
+
+    monkeypatch.setattr(rundir.fcntl, "flock", flock)
+    with first.locked():
+        assert calls and first.layout.lock.read_text() == str(os.getpid())
+        with pytest.raises(ConfigError, match="another taplab process"), \
+                rundir.RunDir(tmp_path / "run", proto).locked():
+            pass
+    assert not first.layout.lock.exists()

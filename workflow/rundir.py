@@ -13,7 +13,7 @@ import fcntl
 import os
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from taplab.workflow import store
 from taplab.workflow.errors import ConfigError, InputError
@@ -72,23 +72,39 @@ class RunDir:
     def locked(self) -> Iterator[None]:
         """Hold the run's lock; refuse if another process holds it."""
         self.root.mkdir(parents=True, exist_ok=True)
-        fh = open(self.layout.lock, "a+")
+        fh = self._acquire()
         try:
-            try:
-                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                fh.seek(0)
-                holder = fh.read().strip() or "unknown"
-                raise ConfigError(f"another taplab process (pid {holder}) is working on "
-                                  f"{self.root}; wait for it or stop it first") from None
             fh.seek(0)
             fh.truncate()
             fh.write(str(os.getpid()))
             fh.flush()
             yield
         finally:
+            # unlinked while still locked: whoever opened this file meanwhile sees it stale
+            with contextlib.suppress(OSError):
+                self.layout.lock.unlink()
             with contextlib.suppress(OSError):
                 fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
             fh.close()
-            with contextlib.suppress(OSError):
-                self.layout.lock.unlink()
+
+    def _acquire(self) -> TextIO:
+        """Open and lock the lock file, making sure it is still the one at its path."""
+        while True:
+            fh = open(self.layout.lock, "a+")
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                fh.seek(0)
+                holder = fh.read().strip() or "unknown"
+                fh.close()
+                raise ConfigError(f"another taplab process (pid {holder}) is working on "
+                                  f"{self.root}; wait for it or stop it first") from None
+            # a holder that finished between our open and our lock has unlinked the file:
+            # a lock on that orphan would exclude nobody, so take the new one
+            try:
+                same = os.stat(self.layout.lock).st_ino == os.fstat(fh.fileno()).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                return fh
+            fh.close()
