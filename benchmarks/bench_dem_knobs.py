@@ -25,13 +25,17 @@ Observables, each against the reference run:
   Z        mean pair coordination 2 N_pairs / N after the compaction (relative difference)
   KS       Kolmogorov-Smirnov distance between the normal-force distributions f / <f> of
            the gentle rest states (pooled), in [0, 1]
-  F        mean yield (sliding) fraction per gentle tap, from ``taplab.analysis`` (relative)
+  F        mean yield fraction per gentle tap (old contacts that slid or opened, the model's
+           F), from ``taplab.analysis`` (relative difference)
   dr       median non-affine displacement per gentle tap (relative, log-normal-ish: ratio)
 Each has a statistical error from the spread over the gentle taps (F, dr) or from the finite
 sample (KS: the 95% two-sample critical distance), printed next to it: a difference below it
 is noise, not a bias of the knob.
 
-Wall time is LIGGGHTS' own time for the tap stages (``record.json`` of each segment).
+Cost is counted in particle-steps of the tap stages (beads x DEM steps), which is what LIGGGHTS'
+time is proportional to at fixed bead count and does not depend on how loaded the shared
+machine is; LIGGGHTS' own time for the tap stages (``record.json`` of each segment) is printed
+next to it.
 Prints a table and writes benchmarks/out/dem_knobs.json and dem_knobs.png (cost per knob and
 the Pareto plot: wall time against the error in F of every configuration).
 """
@@ -152,7 +156,9 @@ def observables(root: Path) -> dict:
     gentle = [t for t in taps if t["stage"] == "gentle"]
     params = json.loads((root / "params.json").read_text())
     lx = params["scene"]["cell"]["window_x_m"]
-    F = [t["sliding_fraction"] for t in gentle if t.get("sliding_fraction") is not None]
+    # the model's F: the fraction of the contacts present before a tap that yielded (slid or
+    # opened); the "sliding_fraction" column also counts contacts the tap created
+    F = [t["yielded_fraction"] for t in gentle if t.get("yielded_fraction") is not None]
     fn_pool, dr_med = [], []
     with h5py.File(root / "run.h5", "r") as h5:
         st = h5["states"]
@@ -174,7 +180,8 @@ def observables(root: Path) -> dict:
             prev = cur
     return {"phi": compact[-1]["phi_bulk"], "Z": z, "fn": np.concatenate(fn_pool),
             "F": np.asarray(F, float), "dr": np.asarray(dr_med), "n_particles": n,
-            "steps_per_tap": float(np.mean([t["steps"] for t in gentle]))}
+            "steps_per_tap": float(np.mean([t["steps"] for t in gentle])),
+            "tap_steps": int(sum(t["steps"] for t in compact + gentle))}
 
 
 def run_config(label: str, scene: dict, args, cache: Path, work: Path, base_doc: dict,
@@ -234,42 +241,42 @@ def plot(rows: list[dict], path: Path) -> None:
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 5))
     knobs = sorted({r["knob"] for r in rows if r["knob"] not in ("base", "reference")})
     for k in knobs:
-        mine = sorted((r for r in rows if r["knob"] == k), key=lambda r: r["liggghts_s"])
-        a1.plot([r["liggghts_s"] for r in mine], [abs(r["F_rel_err"]) + 1e-3 for r in mine],
+        mine = sorted((r for r in rows if r["knob"] == k), key=lambda r: r["mpart_steps"])
+        a1.plot([r["mpart_steps"] for r in mine], [abs(r["F_rel_err"]) + 1e-3 for r in mine],
                 "o-", label=k)
         for r in mine:
-            a1.annotate(f"{r['value']:g}", (r["liggghts_s"], abs(r["F_rel_err"]) + 1e-3),
+            a1.annotate(f"{r['value']:g}", (r["mpart_steps"], abs(r["F_rel_err"]) + 1e-3),
                         fontsize=7)
     for r in rows:
         if r["knob"] in ("base", "reference"):
-            a1.plot(r["liggghts_s"], abs(r["F_rel_err"]) + 1e-3, "k*", ms=12)
-            a1.annotate(r["knob"], (r["liggghts_s"], abs(r["F_rel_err"]) + 1e-3))
+            a1.plot(r["mpart_steps"], abs(r["F_rel_err"]) + 1e-3, "k*", ms=12)
+            a1.annotate(r["knob"], (r["mpart_steps"], abs(r["F_rel_err"]) + 1e-3))
     noise = [r["F_rel_noise"] for r in rows if math.isfinite(r["F_rel_noise"])]
     if noise:
         a1.axhline(float(sum(noise) / len(noise)), color="grey", ls=":",
                    label="statistical error of F (mean)")
     a1.set_xscale("log")
     a1.set_yscale("log")
-    a1.set_xlabel("LIGGGHTS wall time of the tap stages (s)")
+    a1.set_xlabel("cost of the tap stages (10^6 particle-steps)")
     a1.set_ylabel("|relative error of the yield fraction F| (+1e-3)")
     a1.set_title("Cost and error of each knob (vs the reference)")
     a1.legend(fontsize=8)
     # Pareto front over all configurations: cost against the largest error of F, KS
-    pts = sorted(rows, key=lambda r: r["liggghts_s"])
+    pts = sorted(rows, key=lambda r: r["mpart_steps"])
     err = [max(abs(r["F_rel_err"]), r["ks"]) + 1e-3 for r in pts]
-    a2.scatter([r["liggghts_s"] for r in pts], err, c="C0")
+    a2.scatter([r["mpart_steps"] for r in pts], err, c="C0")
     for r, e in zip(pts, err, strict=True):
-        a2.annotate(r["label"], (r["liggghts_s"], e), fontsize=6)
+        a2.annotate(r["label"], (r["mpart_steps"], e), fontsize=6)
     front, best = [], float("inf")
     for r, e in zip(pts, err, strict=True):
         if e < best:
-            front.append((r["liggghts_s"], e))
+            front.append((r["mpart_steps"], e))
             best = e
     a2.step([f[0] for f in front], [f[1] for f in front], "r-", where="post",
             label="Pareto front")
     a2.set_xscale("log")
     a2.set_yscale("log")
-    a2.set_xlabel("LIGGGHTS wall time of the tap stages (s)")
+    a2.set_xlabel("cost of the tap stages (10^6 particle-steps)")
     a2.set_ylabel("max(|rel. error of F|, KS distance of f/<f>) (+1e-3)")
     a2.set_title("Pareto plot of all configurations")
     a2.legend(fontsize=8)
@@ -351,18 +358,23 @@ def main(argv: list[str] | None = None) -> int:
                "n_particles": obs["n_particles"], "dt_s": obs["dt_s"],
                "steps_per_tap": obs["steps_per_tap"], "liggghts_s": obs["liggghts_s"],
                "wall_s": obs["wall_s"], "phi": obs["phi"], "Z": obs["Z"],
-               "cost_ratio": obs["liggghts_s"] / results["base"]["liggghts_s"],
+               "mpart_steps": obs["n_particles"] * obs["tap_steps"] / 1e6,
+               "cost_ratio": (obs["n_particles"] * obs["tap_steps"]) / (
+                   results["base"]["n_particles"] * results["base"]["tap_steps"]),
+               "time_ratio": obs["liggghts_s"] / results["base"]["liggghts_s"],
                **compare(obs, ref)}
         rows.append(row)
 
-    head = (f"{'config':<16}{'ref':>11}{'N':>5}{'steps/tap':>10}{'t_taps s':>9}{'x base':>7}"
+    head = (f"{'config':<16}{'ref':>11}{'N':>5}{'steps/tap':>10}{'Mp-steps':>9}{'x base':>7}"
+            f"{'t_taps s':>9}"
             f"{'phi':>7}{'dphi':>8}{'Z':>6}{'dZ/Z':>7}{'KS':>6}{'KS95':>6}{'F':>7}"
             f"{'dF/F':>7}{'noise':>7}{'dr nm':>7}{'dr/ref':>7}")
     print(head)
     print("-" * len(head))
     for r in rows:
         print(f"{r['label']:<16}{r['ref']:>11}{r['n_particles']:>5}{r['steps_per_tap']:>10.0f}"
-              f"{r['liggghts_s']:>9.1f}{r['cost_ratio']:>7.2f}{r['phi']:>7.4f}"
+              f"{r['mpart_steps']:>9.1f}{r['cost_ratio']:>7.2f}{r['liggghts_s']:>9.1f}"
+              f"{r['phi']:>7.4f}"
               f"{r['phi_err']:>8.4f}{r['Z']:>6.2f}{r['Z_rel_err']:>7.3f}{r['ks']:>6.3f}"
               f"{r['ks_noise']:>6.3f}{r['F']:>7.4f}{r['F_rel_err']:>7.2f}"
               f"{r['F_rel_noise']:>7.2f}{r['dr_nm']:>7.2f}{r['dr_ratio']:>7.2f}")
