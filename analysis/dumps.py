@@ -390,6 +390,28 @@ def _locate_bad_line(path: str, index: int, lines: list[bytes], first: int, n_co
                         f"not a number in {line.strip()[:80]!r}") from None
 
 
+def _read_head(src: _Lines, path: str, index: int, item: str, what: str
+               ) -> tuple[int, int, np.ndarray, str] | None:
+    """Header of the next snapshot (time step, rows, box, column header); None at the end.
+
+    ``item`` is ``"ENTRIES"`` (dump local) or ``"ATOMS"`` (dump custom).
+    """
+    src.snapshot = index
+    line = src.readline()
+    while line and not line.strip():
+        line = src.readline()
+    if not line:
+        return None
+    if not line.startswith("ITEM: TIMESTEP"):
+        raise _fail(path, index, src.lineno,
+                    f"expected 'ITEM: TIMESTEP', found {line.strip()[:60]!r}")
+    timestep = _read_int(src, index, "time step")
+    _expect_item(src, index, f"NUMBER OF {item}")
+    n_rows = _read_int(src, index, f"number of {what}")
+    box = _read_box(src, index)
+    return timestep, n_rows, box, _expect_item(src, index, item)
+
+
 def _header_names(text: str, item: str) -> list[str]:
     return text[len("ITEM: " + item):].split()
 
@@ -437,20 +459,10 @@ def iter_local(path: str | os.PathLike[str], keywords: Iterable[str] = PAIR_KEYW
     n_cols_seen = None
     try:
         for index in itertools.count():
-            src.snapshot = index
-            line = src.readline()
-            while line and not line.strip():
-                line = src.readline()
-            if not line:
+            head = _read_head(src, path, index, "ENTRIES", "entries")
+            if head is None:
                 return
-            if not line.startswith("ITEM: TIMESTEP"):
-                raise _fail(path, index, src.lineno,
-                            f"expected 'ITEM: TIMESTEP', found {line.strip()[:60]!r}")
-            timestep = _read_int(src, index, "time step")
-            _expect_item(src, index, "NUMBER OF ENTRIES")
-            n_rows = _read_int(src, index, "number of entries")
-            box = _read_box(src, index)
-            header = _expect_item(src, index, "ENTRIES")
+            timestep, n_rows, box, header = head
             n_cols = len(_header_names(header, "ENTRIES"))
             if n_cols != n_cols_seen:
                 try:
@@ -502,20 +514,10 @@ def iter_custom(path: str | os.PathLike[str]) -> Iterator[Snapshot]:
     src = _Lines(path)
     try:
         for index in itertools.count():
-            src.snapshot = index
-            line = src.readline()
-            while line and not line.strip():
-                line = src.readline()
-            if not line:
+            head = _read_head(src, path, index, "ATOMS", "atoms")
+            if head is None:
                 return
-            if not line.startswith("ITEM: TIMESTEP"):
-                raise _fail(path, index, src.lineno,
-                            f"expected 'ITEM: TIMESTEP', found {line.strip()[:60]!r}")
-            timestep = _read_int(src, index, "time step")
-            _expect_item(src, index, "NUMBER OF ATOMS")
-            n_rows = _read_int(src, index, "number of atoms")
-            box = _read_box(src, index)
-            header = _expect_item(src, index, "ATOMS")
+            timestep, n_rows, box, header = head
             names = _header_names(header, "ATOMS")
             if not names:
                 raise _fail(path, index, src.lineno, "no column names after 'ITEM: ATOMS'")
