@@ -138,6 +138,29 @@ def test_killed_run_resumes_to_identical_results(tmp_path, monkeypatch, capsys):
     assert json.loads(capsys.readouterr().out)["status"] == "complete"
     assert _mtimes(out) == stamps
 
+    # a damaged summary.json is derived data: rebuilt from the segment records, no rerun
+    good = (out / "summary.json").read_text()
+    (out / "summary.json").write_text(good[: len(good) // 2])
+    assert main(["run", str(toml), "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    assert json.loads((out / "summary.json").read_text())["taps"] == reference["taps"]
+    stamps = _mtimes(out)
+    # a damaged record or params.json is refused naming the file, and nothing is rerun
+    for damaged in (out / STAGE / "seg0001" / "record.json", out / "params.json"):
+        keep = damaged.read_text()
+        damaged.write_text(keep[:50])
+        (out / "summary.json").write_text("")
+        assert main(["run", str(toml), "--out", str(out), "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert str(damaged) in err and "Traceback" not in err
+        damaged.write_text(keep)
+        (out / "summary.json").write_text(good)
+    # nothing was rerun: every LIGGGHTS product is the one of the first run
+    products = ("log.liggghts", "end.restart", "states.h5")
+    assert {k: v for k, v in _mtimes(out).items() if k.endswith(products)} == \
+        {k: v for k, v in stamps.items() if k.endswith(products)}
+    stamps = _mtimes(out)
+
     # other parameters in the same directory: refused, naming the differing key
     other = _write(tmp_path / "other.toml", taps=5)
     assert main(["run", str(other), "--out", str(out), "--quiet"]) == 2

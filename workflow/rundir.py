@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from taplab.workflow import store
-from taplab.workflow.errors import ConfigError, InputError
+from taplab.workflow.errors import ConfigError, DataError, InputError
 from taplab.workflow.layout import RunLayout
 from taplab.workflow.protocol import Protocol
 
@@ -58,7 +58,11 @@ class RunDir:
         params = self.proto.as_dict()
         params["inputs"] = self.proto.inputs()
         if self.layout.params.exists():
-            old = store.read_json(self.layout.params)
+            try:
+                old = store.read_json(self.layout.params)
+            except ValueError as exc:
+                raise DataError(f"{self.layout.params} is damaged ({exc}): it identifies the "
+                                "run; restore it or run in a new directory") from None
             if old.get("run_hash") != params["run_hash"]:
                 diff = differing_keys(old.get("inputs", {}), params["inputs"])
                 shown = ", ".join(diff[:8]) + (" ..." if len(diff) > 8 else "")

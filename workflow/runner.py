@@ -55,6 +55,15 @@ def file_digest(path: Path) -> dict[str, Any]:
     return {"bytes": path.stat().st_size, "sha256": h.hexdigest()}
 
 
+def read_record(path: Path) -> dict[str, Any]:
+    """A segment's record; a damaged one is a :class:`DataError` saying how to recompute it."""
+    try:
+        return store.read_json(path)
+    except ValueError as exc:
+        raise DataError(f"{path} is damaged ({exc}): delete {path.parent} to recompute "
+                        "that segment") from None
+
+
 def check_restart(path: Path) -> None:
     """Refuse a missing restart file, or one that differs from what its segment recorded."""
     record = path.parent / RECORD
@@ -63,7 +72,7 @@ def check_restart(path: Path) -> None:
         raise DataError(f"restart file {path} is missing: {fix}")
     if not record.exists():
         return
-    want = store.read_json(record).get("restart")
+    want = read_record(record).get("restart")
     if want and file_digest(path) != want:
         raise DataError(f"restart file {path} is damaged (its size or checksum differs from "
                         f"when it was written): {fix}")
@@ -207,7 +216,7 @@ class Runner:
                  first_tap: int | None = None) -> dict[str, Any] | None:
         record_path = seg / RECORD
         if record_path.exists():
-            rec = store.read_json(record_path)
+            rec = read_record(record_path)
             self._absorb(seg, rec)
             progress.tap(len([t for t in rec["taps"] if t["index"] > 0]))
             return rec
@@ -291,7 +300,10 @@ class Runner:
     # ------------------------------------------------------------------ outputs
     def _read_summary(self) -> dict[str, Any] | None:
         if self.layout.summary.exists():
-            return store.read_json(self.layout.summary)
+            try:
+                return store.read_json(self.layout.summary)
+            except ValueError:
+                return None  # derived from the segment records: rebuilt by the run
         return None
 
     def _write_outputs(self, status: str) -> dict[str, Any]:
