@@ -145,3 +145,41 @@ def test_overburden_on_the_top_layer_is_carried_by_the_walls(tmp_path, monkeypat
     load = weight * proto.scene.gravity + 180.0 * lx * ly
     assert s["initial"]["wall_load_N"] == pytest.approx(load, rel=0.01)
     assert s["taps"][-1]["wall_load_N"] == pytest.approx(load, rel=0.01)
+
+
+def test_gentle_tap_wall_load_follows_the_cell_like_a_wet_rigid_pile(tiny_run, tmp_path,
+                                                                     liggghts_bin):
+    """During a gentle tap (Gamma = 0.26, the pile never leaves the floor) the pile moves with
+    the cell, so the walls carry W(t) = B (1 + a(t)/g), B the buoyant weight: the fluid moves
+    with the cell, its pressure gradient follows a(t). Without that co-moving fluid the slope
+    would be 1/(1 - rho_w/rho_g) = 1.66. Fitted on the second cycle (the first carries the
+    start-up transient of a sine started at full speed): measured 1.05, the lag of the soft
+    contacts; accepted 0.9-1.2.
+    """
+    proto = protocol.read("tiny")
+    n = proto.scene.timestep()[1]
+    prep = tiny_run / "stages" / "00-prepare" / "seg0000"
+    for f in ("end.restart", "cell.stl"):
+        (tmp_path / f).write_bytes((prep / f).read_bytes())
+    (tmp_path / "dumps").mkdir()
+    text = deck.render_taps(proto, 2, 1, 1, "end.restart", [], [])
+    text = text.replace("thermo          1000000000", "thermo          19")
+    text = text.replace("fix cdrag all addforce 0 0 v_fcell", "fix cdrag all addforce 0 0 v_fcell\n"
+                        "thermo_style    custom step atoms v_ke v_fwz v_zcell v_acell")
+    (tmp_path / "deck.in").write_text(text)
+    subprocess.run([liggghts_bin, "-in", "deck.in", "-log", "log", "-screen", "/dev/null"],
+                   cwd=tmp_path, check=True, stdin=subprocess.DEVNULL)
+    rows = []
+    for f in (ln.split() for ln in open(tmp_path / "log")):
+        if len(f) == 6 and f[0].isdigit():
+            rows.append([float(v) for v in f])
+    r = np.array(rows)
+    k = r[:, 0] - r[0, 0]
+    second = (k > n + 5) & (k < 2 * n - 5)
+    with h5py.File(tiny_run / "run.h5") as h5:
+        rad = h5["states/000000/particles/radius"][()]
+    b = proto.scene.beads
+    buoyant = float(np.sum(b.density_kg_m3 * 4 / 3 * math.pi * rad**3)) * 9.80665 * (
+        1 - proto.scene.fluid.density_kg_m3 / b.density_kg_m3)
+    slope = np.polyfit(r[second, 5] / 9.80665, -r[second, 3] / buoyant - 1, 1)[0]
+    assert 0.9 < slope < 1.2
