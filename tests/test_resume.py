@@ -82,16 +82,38 @@ def _states(h5path: Path) -> dict[str, dict[str, bytes]]:
     return out
 
 
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory) -> tuple[dict, Path]:
+    """The protocol run without interruption: (summary, run directory)."""
+    root = tmp_path_factory.mktemp("straight")
+    proto = protocol.read(str(_write(root / "p.toml")))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("TAPLAB_CACHE", "off")
+        summary = Runner(proto, root / "run", RunOptions(progress=False)).run()
+    return summary, root / "run"
+
+
+def _start(toml: Path, out: Path) -> subprocess.Popen:
+    env = {**os.environ, "TAPLAB_CACHE": "off"}
+    return subprocess.Popen([sys.executable, "-m", "taplab.workflow.cli", "run", str(toml),
+                             "--out", str(out), "--quiet"], env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def _kill(proc: subprocess.Popen) -> None:
+    """SIGKILL the run and its LIGGGHTS child (its whole session)."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+
+
 @pytest.mark.liggghts
-def test_killed_run_resumes_to_identical_results(tmp_path, monkeypatch, capsys):
+def test_killed_run_resumes_to_identical_results(tmp_path, monkeypatch, capsys, straight):
     monkeypatch.setenv("TAPLAB_CACHE", "off")  # both runs must compute every stage
     toml = _write(tmp_path / "p.toml")
     proto = protocol.read(str(toml))
     out = tmp_path / "killed"
-    env = {**os.environ, "TAPLAB_CACHE": "off"}
-    proc = subprocess.Popen([sys.executable, "-m", "taplab.workflow.cli", "run", str(toml),
-                             "--out", str(out), "--quiet"], env=env, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = _start(toml, out)
     try:
         _wait_for(lambda: (out / STAGE / "seg0000" / "record.json").exists(), proc,
                   "the first tap segment finished")
@@ -102,12 +124,8 @@ def test_killed_run_resumes_to_identical_results(tmp_path, monkeypatch, capsys):
         # kill inside the LIGGGHTS process of a later segment: its directory is half-written
         _wait_for(lambda: any((out / STAGE / f"seg{j:04d}" / "log.liggghts").exists()
                               for j in (1, 2)), proc, "a later segment started")
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        _kill(proc)
     assert proc.returncode == -signal.SIGKILL
     # what the killed run left is readable: the last complete summary and run.h5
     left = json.loads((out / "summary.json").read_text())
@@ -119,14 +137,14 @@ def test_killed_run_resumes_to_identical_results(tmp_path, monkeypatch, capsys):
     assert before, "no finished segment survived the kill"
 
     resumed = Runner(proto, out, RunOptions(progress=False)).run()
-    reference = Runner(proto, tmp_path / "straight", RunOptions(progress=False)).run()
+    reference, ref_dir = straight
     assert resumed["status"] == reference["status"] == "complete"
     # finished segments were kept, not recomputed
     for p in finished:
         assert (p / "record.json").stat().st_mtime_ns == before[p.name]
     assert resumed["taps"] == reference["taps"]
     assert resumed["initial"] == reference["initial"]
-    a, b = _states(out / "run.h5"), _states(tmp_path / "straight" / "run.h5")
+    a, b = _states(out / "run.h5"), _states(ref_dir / "run.h5")
     assert sorted(a) == sorted(b) == [f"{t:06d}" for t in range(5)]
     for key in a:
         assert a[key] == b[key], f"state {key} differs between resumed and uninterrupted runs"
@@ -170,6 +188,36 @@ def test_killed_run_resumes_to_identical_results(tmp_path, monkeypatch, capsys):
         Runner(protocol.read(str(other)), out, RunOptions(progress=False)).run()
     assert exc.value.field == "--out" and "stages[1].taps" in exc.value.allowed
     assert _mtimes(out) == stamps
+
+
+@pytest.mark.liggghts
+def test_killed_at_random_moments_again_and_again(tmp_path, straight):
+    """Kills that land anywhere (LIGGGHTS, parsing, writing outputs) never change the result.
+
+    Four kills at seeded random delays, each followed by a resume that is killed in turn; a
+    last resume finishes. After every kill the outputs left behind must be readable.
+    """
+    rng = random.Random(4)
+    toml = _write(tmp_path / "p.toml")
+    out = tmp_path / "run"
+    for _ in range(4):
+        proc = _start(toml, out)
+        time.sleep(rng.uniform(1.0, 5.0))  # startup is ~1 s, a segment ~2 s
+        _kill(proc)
+        if proc.returncode == 0:
+            break
+        if (out / "summary.json").exists():
+            json.loads((out / "summary.json").read_text())
+        if (out / "run.h5").exists():
+            with h5py.File(out / "run.h5", "r") as h5:
+                assert "taps" in h5
+    proc = _start(toml, out)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err.decode()
+    reference, ref_dir = straight
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "complete" and summary["taps"] == reference["taps"]
+    assert _states(out / "run.h5") == _states(ref_dir / "run.h5")
 
 
 WRITER = textwrap.dedent("""
