@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 import tomllib
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from taplab.workflow import cmd_run, diskspace, protocol, render_all, store
 from taplab.workflow.cli import main
@@ -197,6 +197,24 @@ def test_mutated_protocol_text(tmp_path, text):
                            VALUES, max_size=4))
 def test_random_protocol_documents(tmp_path, doc):
     _read(tmp_path, to_toml(doc))
+
+
+@FUZZ
+@given(text=mutated_text())
+def test_run_refuses_what_the_protocol_reader_refuses(tmp_path, capsys, text):
+    # only refused documents: an accepted one would start LIGGGHTS
+    path = tmp_path / "p.toml"
+    path.write_text(text, errors="surrogatepass")
+    try:
+        protocol.read_variants(str(path))
+    except InputError as err:
+        field = err.field
+    else:
+        assume(False)
+    out = tmp_path / "r"
+    rc, err_text = _cli(["run", str(path), "--out", str(out), "--quiet"], capsys)
+    assert rc == 2 and field in err_text and "Traceback" not in err_text
+    assert not out.exists()
 
 
 def test_the_toml_writer_round_trips_the_tiny_protocol(tmp_path):
