@@ -21,9 +21,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from taplab.workflow import protocol
+from taplab.workflow import protocol, rundir
 from taplab.workflow.cli import main
 from taplab.workflow.errors import InputError
+from taplab.workflow.layout import RunLayout
 from taplab.workflow.runner import Runner, RunOptions
 
 TOML = """\
@@ -118,6 +119,7 @@ def test_killed_run_resumes_to_identical_results(tmp_path, monkeypatch, capsys, 
         _wait_for(lambda: (out / STAGE / "seg0000" / "record.json").exists(), proc,
                   "the first tap segment finished")
         # while the first process holds the run, a second one is refused with its pid
+        assert rundir.holder(RunLayout(out)) == proc.pid
         assert main(["run", str(toml), "--out", str(out), "--quiet"]) == 2
         err = capsys.readouterr().err
         assert f"another taplab process (pid {proc.pid})" in err and "Traceback" not in err
@@ -127,6 +129,8 @@ def test_killed_run_resumes_to_identical_results(tmp_path, monkeypatch, capsys, 
     finally:
         _kill(proc)
     assert proc.returncode == -signal.SIGKILL
+    # the lock file survives the kill, but nobody holds it any more
+    assert (out / "lock").exists() and rundir.holder(RunLayout(out)) is None
     # what the killed run left is readable: the last complete summary and run.h5
     left = json.loads((out / "summary.json").read_text())
     assert left["status"] == "running" and len(left["taps"]) >= 1
@@ -275,7 +279,6 @@ def test_lock_taken_on_a_file_its_last_holder_removed_still_excludes(tmp_path, m
     """
     import fcntl
 
-    from taplab.workflow import rundir
     from taplab.workflow.errors import ConfigError
 
     proto = protocol.from_dict({"stages": [{"kind": "prepare"}]})

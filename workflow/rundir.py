@@ -112,3 +112,29 @@ class RunDir:
             if same:
                 return fh
             fh.close()
+
+
+def holder(layout: RunLayout) -> int | None:
+    """Pid of the live process working on a run directory, or ``None``.
+
+    A ``lock`` file left by a killed run is stale: the kernel released its lock with the
+    process. Commands that only read a run should ask this rather than whether the file exists.
+    The probe holds a shared lock for a moment; a run starting in that moment is refused.
+
+    Parameters
+    ----------
+    layout
+        The run directory's layout.
+    """
+    try:
+        fh = open(layout.lock)
+    except FileNotFoundError:
+        return None
+    with fh:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            text = fh.read().strip()
+            return int(text) if text.isdigit() else -1
+        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+        return None
