@@ -3,11 +3,13 @@
 The estimate counts what the runner writes: per kept state the parsed particles and contacts
 (``states.h5``), per segment a restart file, a log, the deck and the cell mesh, and the text
 dumps of one segment that exist until they are parsed (all of them with ``--keep-dumps``).
-Byte costs are calibrated on the shipped ``tiny`` run (138 beads, LIGGGHTS 3.8): a particle
-row is 68 B (id, type, position, radius, velocity), a pair 169 B, a wall contact 176 B, the
-restart 406 B per bead. Contact counts are upper bounds for frictional packs (coordination
-number up to 5, i.e. 2.5 pairs per bead; measured 1.8 in the tiny pack) and a capped
-compaction is counted at its cap, so the estimate errs on the large side.
+Byte costs are calibrated on two tiny runs (the shipped ``tiny`` protocol, 138 beads, and a
+110-bead pack, LIGGGHTS 3.8): a particle row is 68 B (id, type, position, radius, velocity),
+a pair 169 B, a wall contact 176 B, the restart 406 B per bead. Contact counts are upper
+bounds for frictional packs (coordination number up to 5, i.e. 2.5 pairs per bead; measured
+1.8 in the 110-bead pack) and a capped compaction is counted at its cap, so the estimate errs
+on the large side: 1.2x the parsed states and 1.9-2.4x the whole directory of those runs,
+where the bound on the relaxation checks of the preparation's log dominates.
 
 Set ``TAPLAB_DISK_CHECK=off`` to skip the check (a file system whose free space is misreported).
 """
@@ -40,7 +42,7 @@ RESTART_PER_BEAD = 420
 RESTART_FIXED = 4096
 #: pairs per bead: half the coordination number, at most ~5 in a frictional pack
 PAIRS_PER_BEAD = 2.5
-#: wall contacts per wall area in bead diameters squared (measured 0.69 on the tiny cell)
+#: wall contacts per wall area in bead diameters squared (measured 0.69 on the 110-bead cell)
 WALL_CONTACTS_PER_D2 = 0.8
 #: log bytes: echoed deck and setup per segment, then each ``run`` command of a tap cycle or
 #: a relaxation check (measured 735 B per run); every check is counted, though a pile that
