@@ -28,6 +28,8 @@ Observables, each against the reference run:
   F        mean yield fraction per gentle tap (old contacts that slid or opened, the model's
            F), from ``taplab.analysis`` (relative difference)
   dr       median non-affine displacement per gentle tap (relative, log-normal-ish: ratio)
+F, dr and KS leave out the first SKIP_GENTLE = 2 gentle taps: after the strong taps, stiff or
+fine-step runs yield ~all contacts at the first one or two gentle taps before F settles.
 Each has a statistical error from the spread over the gentle taps (F, dr) or from the finite
 sample (KS: the 95% two-sample critical distance), printed next to it: a difference below it
 is noise, not a bias of the knob.
@@ -65,6 +67,7 @@ BASE_SCENE = {
     "numerics": {"dt_fraction": 0.15},
 }
 STRONG, GENTLE = 300e-9, 50e-9
+SKIP_GENTLE = 2  # gentle taps left out of F, dr and KS: the transient after the strong taps
 
 # knob -> (path in the scene, values, reference value); the base value is always included
 KNOBS: dict[str, tuple[tuple[str, str], list, object]] = {
@@ -178,8 +181,12 @@ def observables(root: Path) -> dict:
             dr, _ = relative_displacements(x0, x1, period=lx)
             dr_med.append(float(np.median(np.linalg.norm(dr, axis=1))))
             prev = cur
-    return {"phi": compact[-1]["phi_bulk"], "Z": z, "fn": np.concatenate(fn_pool),
-            "F": np.asarray(F, float), "dr": np.asarray(dr_med), "n_particles": n,
+    # the first gentle taps after the strong ones are a transient (in stiff or fine-step runs
+    # ~all contacts yield at the first one or two, then F settles): they are left out
+    skip = SKIP_GENTLE if len(F) > SKIP_GENTLE + 1 else 0
+    return {"phi": compact[-1]["phi_bulk"], "Z": z, "fn": np.concatenate(fn_pool[skip:]),
+            "F": np.asarray(F[skip:], float), "dr": np.asarray(dr_med[skip:]),
+            "F_all": [float(f) for f in F], "n_particles": n,
             "steps_per_tap": float(np.mean([t["steps"] for t in gentle])),
             "tap_steps": int(sum(t["steps"] for t in compact + gentle))}
 
@@ -229,6 +236,9 @@ def compare(obs: dict, ref: dict) -> dict:
         "F": fo, "F_rel_err": fo / fr - 1.0 if fr > 0 else float("nan"),
         "F_rel_noise": math.hypot(sem(obs["F"]), sem(ref["F"])) / fr if fr > 0 else float("nan"),
         "dr_nm": do * 1e9, "dr_ratio": do / dref if dref > 0 else float("nan"),
+        # standard error of a median ~ 1.25 x that of a mean, relative to the reference median
+        "dr_rel_noise": 1.2533 * math.hypot(sem(obs["dr"]), sem(ref["dr"])) / dref
+        if dref > 0 else float("nan"),
     }
 
 
@@ -359,6 +369,7 @@ def main(argv: list[str] | None = None) -> int:
                "steps_per_tap": obs["steps_per_tap"], "liggghts_s": obs["liggghts_s"],
                "wall_s": obs["wall_s"], "phi": obs["phi"], "Z": obs["Z"],
                "mpart_steps": obs["n_particles"] * obs["tap_steps"] / 1e6,
+               "F_per_tap": obs["F_all"],
                "cost_ratio": (obs["n_particles"] * obs["tap_steps"]) / (
                    results["base"]["n_particles"] * results["base"]["tap_steps"]),
                "time_ratio": obs["liggghts_s"] / results["base"]["liggghts_s"],
@@ -368,7 +379,7 @@ def main(argv: list[str] | None = None) -> int:
     head = (f"{'config':<16}{'ref':>11}{'N':>5}{'steps/tap':>10}{'Mp-steps':>9}{'x base':>7}"
             f"{'t_taps s':>9}"
             f"{'phi':>7}{'dphi':>8}{'Z':>6}{'dZ/Z':>7}{'KS':>6}{'KS95':>6}{'F':>7}"
-            f"{'dF/F':>7}{'noise':>7}{'dr nm':>7}{'dr/ref':>7}")
+            f"{'dF/F':>7}{'noise':>7}{'dr nm':>7}{'dr/ref':>7}{'noise':>7}")
     print(head)
     print("-" * len(head))
     for r in rows:
@@ -377,7 +388,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['phi']:>7.4f}"
               f"{r['phi_err']:>8.4f}{r['Z']:>6.2f}{r['Z_rel_err']:>7.3f}{r['ks']:>6.3f}"
               f"{r['ks_noise']:>6.3f}{r['F']:>7.4f}{r['F_rel_err']:>7.2f}"
-              f"{r['F_rel_noise']:>7.2f}{r['dr_nm']:>7.2f}{r['dr_ratio']:>7.2f}")
+              f"{r['F_rel_noise']:>7.2f}{r['dr_nm']:>7.2f}{r['dr_ratio']:>7.2f}"
+              f"{r['dr_rel_noise']:>7.2f}")
     meta = {"base_scene": BASE_SCENE, "strong_m": STRONG, "gentle_m": GENTLE,
             "compact_taps": args.compact, "gentle_taps": args.gentle, "knobs": knobs,
             "quick": args.quick, "reference": None if args.no_reference else

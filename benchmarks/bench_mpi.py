@@ -133,16 +133,54 @@ def main(argv: list[str] | None = None) -> int:
     agree = all(abs(r[k]) < 2.0 for r in rows for k in ("z_F", "z_dr", "z_phi")
                 if math.isfinite(r[k]))
     print(f"observables agree within 2 standard errors: {agree}")
+    proj = projection(rows, res["np=1"])
     name = "mpi_quick" if args.quick else "mpi"
     with open(out / f"{name}.json", "w") as fh:
         json.dump({"meta": {"scene": scene, "compact_taps": compact, "gentle_taps": gentle,
-                            "load_average": os.getloadavg(), "agree": agree}, "rows": rows},
-                  fh, indent=1, default=float)
+                            "load_average": os.getloadavg(), "agree": agree}, "rows": rows,
+                   "projection": proj}, fh, indent=1, default=float)
     _plot(rows, res, out / f"{name}.png")
     print(f"wrote {out / (name + '.json')} and {out / (name + '.png')}")
     if not args.work:
         shutil.rmtree(work, ignore_errors=True)
     return 0
+
+
+def projection(rows: list[dict], one: dict) -> dict:
+    """Cost of the full 30 x 10 x 2 mm cell from the measured cost per particle-step.
+
+    Bead count: the cell volume at phi = 0.60 over the mean bead volume (45 um). Steps per
+    tap: as measured here for the scaled default (E = 10 MPa, 3 cycles, quiet relaxation),
+    and from the Rayleigh time for 100 cycles (the paper's 100 ms tap) plus a 5 ms
+    relaxation at E = 100 MPa and at real glass (63 GPa), dt = 0.15 t_R. Core-seconds scale
+    with particle-steps at the one-rank cost measured here; the parallel efficiency measured
+    at 2 ranks is applied to every rank count (an assumption: at ~10^4 beads per rank LIGGGHTS'
+    domain decomposition is usually that efficient or better).
+    """
+    from taplab.workflow.scene import Beads
+
+    d = 45e-6
+    n_cell = 0.60 * 30e-3 * 10e-3 * 2e-3 / (math.pi / 6 * d**3)
+    c1 = one["liggghts_s"] / (one["n_particles"] * one["steps"])  # s per particle-step, 1 rank
+    two = next((r for r in rows if r["np"] == 2 and r["grid"] == "auto"), None)
+    eff = two["speedup"] / 2.0 if two else 1.0
+    beads = Beads()
+    cases = {"scaled default (measured steps/tap)": one["steps_per_tap"]}
+    for label, e in (("E = 100 MPa, 100 cycles", 1e8), ("real glass 63 GPa, 100 cycles", 63e9)):
+        dt = 0.15 * beads.rayleigh_time_s(e)
+        cases[label] = (100e-3 + 5e-3) / dt
+    out = {"n_beads": n_cell, "s_per_particle_step_1rank": c1, "parallel_efficiency_2": eff,
+           "cases": {}}
+    print(f"\nprojection, full cell: {n_cell:.3g} beads, {c1:.3g} s per particle-step on one "
+          f"core, parallel efficiency {eff:.2f} (measured at 2 ranks)")
+    print(f"{'case':<40}{'steps/tap':>11}{'core-h/tap':>12}{'h/tap @1024':>13}"
+          f"{'days/1e4 taps @1024':>21}")
+    for label, steps in cases.items():
+        core_h = n_cell * steps * c1 / eff / 3600.0
+        out["cases"][label] = {"steps_per_tap": steps, "core_hours_per_tap": core_h}
+        print(f"{label:<40}{steps:>11.3g}{core_h:>12.3g}{core_h / 1024:>13.3g}"
+              f"{core_h / 1024 * 1e4 / 24:>21.3g}")
+    return out
 
 
 def _plot(rows, res, path: Path) -> None:
