@@ -68,9 +68,12 @@ def run(args) -> int:
     layout = RunLayout(root)
     if not root.is_dir():
         raise InputError("RUN", str(root), "an existing run directory")
-    if layout.lock.exists() and not args.ignore_lock:
-        raise ConfigError(f"{layout.lock} exists: another process works on this run "
-                          "(use --ignore-lock if it is stale)")
+    from taplab.workflow.rundir import holder
+
+    pid = None if args.ignore_lock else holder(layout)
+    if pid is not None:
+        raise ConfigError(f"another taplab process (pid {pid}) works on {root}; wait for it "
+                          "(or use --ignore-lock)")
     if args.depth_bins < 2:
         raise InputError("--depth-bins", args.depth_bins, ">= 2")
     out = analyze_run(root, slip_tolerance=args.slip_tolerance,

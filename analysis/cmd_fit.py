@@ -80,8 +80,11 @@ def main(args: argparse.Namespace) -> int:
     lay = RunLayout(Path(args.run))
     if not lay.h5.is_file():
         raise InputError("RUN", str(args.run), "a run directory holding run.h5")
-    if lay.lock.exists():
-        raise ConfigError(f"{lay.lock} exists: another taplab process works on this run")
+    from taplab.workflow.rundir import holder
+
+    pid = holder(lay)
+    if pid is not None:
+        raise ConfigError(f"another taplab process (pid {pid}) works on {args.run}; wait for it")
     optics = dws.Optics(wavelength=args.wavelength, refractive_index=args.refractive_index,
                         L_over_lstar=args.L_over_lstar)
     probe = dws.ProbeVolume(relative_height=args.probe_height, thickness_d=args.probe_thickness,

@@ -210,9 +210,14 @@ def test_analyze_bad_input(tmp_path):
     from taplab.workflow.cli import main
 
     assert main(["analyze", str(tmp_path / "nothing")]) == 2
+    import fcntl
+
     run = build_run(tmp_path / "run")
-    (run / "lock").write_text("")
-    assert main(["analyze", str(run)]) == 2
+    with open(run / "lock", "w") as held:  # a live run holds the lock: refused
+        held.write("12345")
+        held.flush()
+        fcntl.flock(held.fileno(), fcntl.LOCK_EX)
+        assert main(["analyze", str(run)]) == 2
     params = json.loads((run / "params.json").read_text())
     del params["scene"]["beads"]["friction"]
     (run / "params.json").write_text(json.dumps(params))
