@@ -6,10 +6,10 @@ Run:  .venv/bin/python benchmarks/bench_stability.py [--quick] [--cases a,b,...]
 Each case is the small benchmark protocol of bench_dem_knobs.py (5 x 5 x 5 d, ``--compact``
 strong taps, ``--gentle`` gentle taps) with one change. Cases of the base window start from
 the base preparation (stage cache), so they stress the taps. Reported per case: status (ok or
-the one-line error), phi_bulk at the end, the largest overlap of a kept rest state as a
-fraction of the smaller radius (limit 5%), the kinetic energy per bead after the last tap in
-units of m g' d (quiet below 1e-8), and the yield fraction F of the gentle taps (old contacts
-that slid or opened).
+the one-line error), phi_bulk and phi_surface at the end, the largest overlap of a kept
+rest state of the taps as a fraction of the smaller radius (limit 5%), the kinetic energy
+per bead after the last tap in units of m g' d (quiet below 1e-8), and the yield fraction F
+of the gentle taps (old contacts that slid or opened).
 
 Writes benchmarks/out/stability.json; STABILITY.md holds the findings of the last run.
 """
@@ -69,6 +69,8 @@ def health(root: Path) -> dict:
     worst = 0.0
     with h5py.File(root / "run.h5", "r") as h5:
         for key in h5["states"]:
+            if int(key) == 0:
+                continue  # the prepared pack (shared with the base case), not this case's taps
             g = h5["states"][key]
             if "pairs" not in g or "particles" not in g or not len(g["pairs/overlap"]):
                 continue
@@ -88,7 +90,8 @@ def health(root: Path) -> dict:
         F = float("nan")
         print(f"    analyze failed: {exc}", file=sys.stderr)
     last = summary["taps"][-1]
-    return {"phi_bulk": last["phi_bulk"], "max_overlap_ratio": worst,
+    return {"phi_bulk": last["phi_bulk"], "phi_surface": last["phi_surface"],
+            "max_overlap_ratio": worst,
             "ke_ratio": last["kinetic_energy_J"] / (n * e_scale), "F": F,
             "dt_over_rayleigh": params["scene"]["derived"]["dt_over_rayleigh"],
             "gamma_strong": params["stages"][1]["gamma"], "n_particles": n}
@@ -138,16 +141,16 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(row)
         print(f"  {name:<40} {row['status'][:70]}  ({row['wall_s']:.0f} s)", file=sys.stderr,
               flush=True)
-    print(f"{'case':<40}{'dt/tR':>6}{'Gamma':>7}{'phi':>7}{'ovl/r':>9}{'KE/mgd':>9}{'F':>7}"
+    print(f"{'case':<40}{'dt/tR':>6}{'Gamma':>7}{'phi_b':>7}{'phi_s':>7}{'ovl/r':>9}{'KE/mgd':>9}{'F':>7}"
           f"{'s':>6}  status")
     for r in rows:
         if r["status"] == "ok":
             r = {k: (float("nan") if v is None else v) for k, v in r.items()}
             print(f"{r['case']:<40}{r['dt_over_rayleigh']:>6.2f}{r['gamma_strong']:>7.1f}"
-                  f"{r['phi_bulk']:>7.4f}{r['max_overlap_ratio']:>9.2e}{r['ke_ratio']:>9.1e}"
+                  f"{r['phi_bulk']:>7.4f}{r['phi_surface']:>7.4f}{r['max_overlap_ratio']:>9.2e}{r['ke_ratio']:>9.1e}"
                   f"{r['F']:>7.3f}{r['wall_s']:>6.0f}  ok")
         else:
-            print(f"{r['case']:<40}{'':>45}{r['wall_s']:>6.0f}  {r['status']}")
+            print(f"{r['case']:<40}{'':>52}{r['wall_s']:>6.0f}  {r['status']}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     name = "stability_quick" if args.quick else "stability"

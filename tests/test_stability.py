@@ -100,7 +100,7 @@ def test_safe_step_keeps_hertz_overlaps_and_the_overlap_limit_stops_the_run(safe
                            keep_dumps=True)
     worst = max(f["max_overlap_ratio"] for f in facts.values() if "max_overlap_ratio" in f)
     # Hertz, delta = (9 F^2 / (16 R* E*^2))^(1/3), at E = 10 MPa under a few bead weights
-    # (F ~ 5 m g' ~ 3.5e-9 N, R* = d/4) gives delta / r ~ 3e-4 (measured 2.2e-4): a decade
+    # (F ~ 5 m g' ~ 3.5e-9 N, R* = d/4) gives delta / r ~ 1.2e-4 (measured 2.2e-4): a decade
     # either way allows for the load spread of a 4 d pile and stays far below the 5% limit,
     # which only a blown-up or far too soft pack reaches
     assert 3e-5 < worst < 3e-3
