@@ -118,21 +118,17 @@ def protocol_doc(scene: dict, compact: int, gentle: int) -> dict:
 
 def seed_preparation(proto, base_proto, cache: Path, work: Path, np_ranks: int) -> None:
     """Make ``proto``'s preparation the base one: run it once, file it under both keys."""
+    import dataclasses
+
     from taplab.workflow import stagecache
     from taplab.workflow.runner import Runner, RunOptions
 
-    key, base_key = proto.stage_hash(0), base_proto.stage_hash(0)
-    if (cache / key / stagecache.COMPLETE).exists():
-        return
-    if not (cache / base_key / stagecache.COMPLETE).exists():
-        import dataclasses
-
+    prep_run = work / f"prep-{base_proto.stage_hash(0)}"
+    if not (prep_run / "summary.json").exists():
         prep_only = dataclasses.replace(base_proto, stages=base_proto.stages[:1])
-        Runner(prep_only, work / f"prep-{base_key}", RunOptions(np=np_ranks,
-                                                                 progress=False)).run()
-    if key != base_key:
-        stagecache.store(cache, key, cache / base_key)
-        (cache / key / "done").unlink(missing_ok=True)
+        Runner(prep_only, prep_run, RunOptions(np=np_ranks, progress=False)).run()
+    # a no-op when the cache holds that key already
+    stagecache.store(cache, proto.stage_hash(0), prep_run / "stages" / "00-prepare")
 
 
 def stage_time(root: Path, first_stage: int = 1) -> float:

@@ -41,7 +41,7 @@ def _doc(dt_fraction: float, force: bool) -> dict:
 
 @pytest.fixture(scope="module")
 def safe_pack(tmp_path_factory):
-    """(cache, safe protocol): the pack prepared at 0.15 t_R, in a private stage cache."""
+    """(cache, safe protocol, prepared stage dir): the pack prepared at 0.15 t_R."""
     root = tmp_path_factory.mktemp("stability")
     cache = root / "cache"
     safe = protocol.from_dict(_doc(0.15, False))
@@ -52,23 +52,23 @@ def safe_pack(tmp_path_factory):
                RunOptions(progress=False)).run()
     finally:
         mp.undo()
-    return cache, safe
+    return cache, safe, root / "prep" / "stages" / "00-prepare"
 
 
-def _with_pack(cache, safe, proto) -> None:
+def _with_pack(cache, prepared, proto) -> None:
     """File the safe preparation under ``proto``'s preparation key (the step enters the key)."""
-    stagecache.store(cache, proto.stage_hash(0), cache / safe.stage_hash(0))
+    stagecache.store(cache, proto.stage_hash(0), prepared)
 
 
 def test_oversized_step_in_taps_trips_the_kinetic_energy_check(safe_pack, tmp_path,
                                                                monkeypatch):
-    cache, safe = safe_pack
+    cache, _safe, prepared = safe_pack
     monkeypatch.setenv("TAPLAB_CACHE", str(cache))
     # 3 x 0.95 (the step is shortened to whole steps per period): ~2.85 Rayleigh times, far
     # beyond the explicit integrator's limit; the run is refused unless force_dt is set
     bad = protocol.from_dict(_doc(3.0, True))
     assert bad.scene.derived()["dt_over_rayleigh"] > 2.0
-    _with_pack(cache, safe, bad)
+    _with_pack(cache, prepared, bad)
     with pytest.raises(SimulationError) as err:
         Runner(bad, tmp_path / "bad", RunOptions(progress=False)).run()
     text = str(err.value)
@@ -89,7 +89,7 @@ def _ke_and_limit(text: str) -> tuple[float, float]:
 def test_safe_step_keeps_hertz_overlaps_and_the_overlap_limit_stops_the_run(safe_pack,
                                                                               tmp_path,
                                                                               monkeypatch):
-    cache, safe = safe_pack
+    cache, safe, _prepared = safe_pack
     monkeypatch.setenv("TAPLAB_CACHE", str(cache))
     root = tmp_path / "ok"
     summary = Runner(safe, root, RunOptions(progress=False, keep_dumps=True)).run()
