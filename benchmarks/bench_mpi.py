@@ -84,9 +84,14 @@ def main(argv: list[str] | None = None) -> int:
         doc = copy.deepcopy(base_doc)
         doc["scene"]["numerics"] = {**doc["scene"]["numerics"], "processors": grid}
         proto = protocol.from_dict(doc)
-        # one prepared pack for all (on one rank): the comparison is of the taps
-        seed_preparation(proto, base, cache, work, 1)
-        root = work / label.replace(" ", "_").replace("*", "s")
+        slug = label.replace(" ", "_").replace("*", "s")
+        # One prepared pack for all (on one rank): the comparison is of the taps. Each run
+        # gets a cache holding only that preparation, since the rank count is not part of a
+        # stage's key and the other stages would otherwise be reused from the np=1 run.
+        run_cache = cache / slug
+        os.environ["TAPLAB_CACHE"] = str(run_cache)
+        seed_preparation(proto, base, run_cache, work, 1)
+        root = work / slug
         t0 = time.perf_counter()
         summary = Runner(proto, root, RunOptions(np=np_ranks, progress=False)).run()
         wall = time.perf_counter() - t0

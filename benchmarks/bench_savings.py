@@ -111,17 +111,24 @@ def bench_cache(args, work: Path) -> list[dict]:
 
 
 def bench_dumps(args, work: Path, cache: Path) -> list[dict]:
-    from bench_dem_knobs import BASE_SCENE, protocol_doc
+    from bench_dem_knobs import BASE_SCENE, protocol_doc, seed_preparation
     from taplab.workflow import protocol
 
     doc = protocol_doc(copy.deepcopy(BASE_SCENE), args.compact, args.gentle)
+    base = protocol.from_dict(doc)
     res = {}
     for keep in ("all", "last"):
         d = copy.deepcopy(doc)
         d["stages"][2].update(keep_particles=keep, keep_contacts=keep)
         proto = protocol.from_dict(d)
         root = work / f"dumps-{keep}"
+        # a cache with the preparation only: the quiet benchmark ran this very protocol, and
+        # a gentle stage taken from the cache would have no dumps left to measure
+        own = work / f"cache-dumps-{keep}"
+        os.environ["TAPLAB_CACHE"] = str(own)
+        seed_preparation(proto, base, own, work, 1)
         _run(proto, root, keep_dumps=True)
+        os.environ["TAPLAB_CACHE"] = str(cache)
         rec = _records(root, 2)
         size = sum(p.stat().st_size for p in (root / "stages").glob("02-*/seg*/dumps/*"))
         res[keep] = {**rec, "bytes": size}
@@ -198,6 +205,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"    {r['note']}")
     print("ratio = baseline / with saving (overhead row: (wall - LIGGGHTS) / LIGGGHTS)")
     name = "savings_quick" if args.quick else "savings"
+    if set(only) != {"quiet", "cache", "dumps", "overhead"} and (out / f"{name}.json").exists():
+        # a partial rerun replaces its own rows and keeps the others of the last full run
+        mine = {r["saving"] for r in rows}
+        old = json.loads((out / f"{name}.json").read_text())["rows"]
+        rows = [r for r in old if r["saving"] not in mine] + rows
     with open(out / f"{name}.json", "w") as fh:
         json.dump({"meta": {"quick": args.quick, "compact": args.compact,
                             "gentle": args.gentle, "load_average": os.getloadavg()},
