@@ -4,8 +4,9 @@ Run:  .venv/bin/python benchmarks/bench_savings.py [--quick] [--only quiet,cache
 
 quiet     relaxation until the pile is quiet (the shipped loop, quiet at 1e-8 m g' d, cap 5 ms)
           against a fixed relaxation to the cap (quiet_ratio 1e-30: never quiet) and against a
-          fixed 20 ms (the Relaxation default cap); LIGGGHTS time of the tap stages, and the
-          change of phi and of the yield fraction that the early stop causes.
+          fixed 20 ms (the Relaxation default cap); the ratio is of DEM steps per tap (the work:
+          same beads), LIGGGHTS times are shown; and the change of phi and of the yield
+          fraction that the early stop causes.
 cache     a second protocol sharing preparation and compaction with a first one: run with the
           stage cache (both stages reused) against a fresh directory with the cache off.
 dumps     a gentle stage keeping every rest state (particles + contacts, so the contact
@@ -76,8 +77,10 @@ def bench_quiet(args, work: Path, cache: Path) -> list[dict]:
     rows = []
     for label in ("fixed 5 ms", "fixed 20 ms"):
         f = out[label]
-        rows.append({"saving": f"quiet stop vs {label}", "baseline_s": f["t"],
-                     "with_saving_s": q["t"], "ratio": f["t"] / q["t"],
+        # same beads, same taps: the ratio of DEM steps is the ratio of work, whatever the
+        # load of the machine did to the two timings
+        rows.append({"saving": f"quiet stop vs {label} (ratio of steps)", "baseline_s": f["t"],
+                     "with_saving_s": q["t"], "ratio": f["steps"] / q["steps"],
                      "note": f"steps/tap {f['steps']:.0f} -> {q['steps']:.0f}; "
                              f"phi {f['phi']:.4f} -> {q['phi']:.4f}; "
                              f"F {f['F']:.3f} -> {q['F']:.3f}"})
