@@ -257,6 +257,24 @@ def _periods(before: ContactState, after: ContactState) -> np.ndarray:
     return ext
 
 
+def _weighted_least_squares(a, rhs: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """argmin |W (a x - rhs)| through the sparse normal equations.
+
+    A bead without contact has an empty column; the tiny ridge (1e-12 of the mean diagonal)
+    gives it zero rotation, the minimum-norm answer, without touching determined rotations.
+    An iterative solver (lsqr) needed thousands of iterations per reweighting here.
+    """
+    from scipy import sparse
+    from scipy.sparse.linalg import spsolve
+
+    aw = sparse.diags(w) @ a
+    ata = (aw.T @ aw).tocsc()
+    diag = ata.diagonal()
+    ridge = 1e-12 * (float(diag.mean()) if diag.size and diag.mean() > 0 else 1.0)
+    ata = ata + sparse.identity(ata.shape[0], format="csc") * ridge
+    return np.asarray(spsolve(ata, aw.T @ (w * rhs)))
+
+
 def detect_yields(before: ContactState, after: ContactState, material: Material,
                   tolerance: float = SLIP_TOLERANCE, iterations: int = 12) -> YieldEvents:
     """Classify the contacts of two rest states into lost, created, slid and kept.
@@ -276,7 +294,6 @@ def detect_yields(before: ContactState, after: ContactState, material: Material,
     if not tolerance > 0:
         raise InputError("tolerance", tolerance, "> 0")
     from scipy import sparse
-    from scipy.sparse.linalg import lsqr
 
     kb, sb = pair_keys(before.pairs)
     ka, sa = pair_keys(after.pairs)
@@ -363,8 +380,7 @@ def detect_yields(before: ContactState, after: ContactState, material: Material,
         slid_now = None
         done = 0
         for done in range(1, iterations + 1):  # noqa: B007 - the count is reported
-            w = sparse.diags(np.repeat(weight, 3))
-            theta = lsqr(w @ a, w @ rhs, atol=1e-12, btol=1e-12, iter_lim=20 * n_part)[0]
+            theta = _weighted_least_squares(a, rhs, np.repeat(weight, 3))
             res = (rhs - a @ theta).reshape(m, 3)
             res -= np.sum(res * normals, 1)[:, None] * normals
             with np.errstate(invalid="ignore", divide="ignore"):
