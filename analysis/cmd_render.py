@@ -104,10 +104,10 @@ class RunView:
             self._taps = [] if states is None else sorted(int(k) for k in states if k.isdigit())
         return list(self._taps)
 
-    def check_tap(self, tap: int) -> int:
+    def check_tap(self, tap: int, field: str = "--tap") -> int:
         taps = self.taps()
         if tap not in taps:
-            raise InputError("--tap", tap, f"one of the kept states {_span(taps)}",
+            raise InputError(field, tap, f"one of the kept states {_span(taps)}",
                              source=str(self.layout.h5))
         return tap
 
@@ -471,6 +471,7 @@ def prepare(run: RunView, tap: int, opts: RenderOptions,
             values = np.linalg.norm(run.read(tap, "particles", "velocity"), axis=1)
         else:
             since = opts.since if opts.since is not None else _previous(run, tap)
+            run.check_tap(since, "--since")
             values = np.linalg.norm(displacement(run, tap, since, opts.lab_frame), axis=1)
         rng = colour_ranges(run, fld, over, opts.lab_frame, stage)
         frame.bead_field = values
@@ -508,7 +509,7 @@ def prepare(run: RunView, tap: int, opts: RenderOptions,
                 frame.notes.append(f"new: {int(frame.created.sum())} contacts")
     else:
         since = opts.since if opts.since is not None else _previous(run, tap)
-        run.check_tap(since)
+        run.check_tap(since, "--since")
         frame.displacement = displacement(run, tap, since, opts.lab_frame)
         rng = colour_ranges(run, "displacement", over, opts.lab_frame, stage)
         spec.colour = sc.ColourRange(0.0, rng["hi"], "displacement |u|", "m")
@@ -616,7 +617,7 @@ def _tap_range(text: str, kept: Sequence[int]) -> list[int]:
         raise InputError("--taps", text, "A:B or A:B:K with integers, or all")
     a = nums[0] if nums[0] is not None else min(kept, default=0)
     b = nums[1] if nums[1] is not None else max(kept, default=0)
-    step = nums[2] if len(nums) == 3 and nums[2] else 1
+    step = nums[2] if len(nums) == 3 and nums[2] is not None else 1
     if step < 1:
         raise InputError("--taps", text, "a step K >= 1")
     chosen = [t for t in kept if a <= t <= b][::step]
