@@ -45,7 +45,7 @@ def _write_group(group: Any, columns: dict[str, np.ndarray], units: dict[str, st
         store.put(group, name, arr, units.get(name, "1"))
 
 
-def ingest_segment(seg_dir: Path, window: Window, stage: str, dt: float, first_step: int = 0,
+def ingest_segment(seg_dir: Path, window: Window, stage: str, dt: float,
                    max_overlap_ratio: float = 0.05, keep_dumps: bool = False
                    ) -> dict[int, dict[str, Any]]:
     """Parse a finished segment's dumps into ``seg_dir/states.h5``; return per-tap facts.
@@ -60,8 +60,6 @@ def ingest_segment(seg_dir: Path, window: Window, stage: str, dt: float, first_s
         Stage name, stored as an attribute of each state.
     dt
         Time step (s), to store the simulated time of each state.
-    first_step
-        Unused offset kept for provenance.
     max_overlap_ratio
         A kept contact state whose largest overlap exceeds this fraction of the smaller radius
         means the contact stiffness was too low or the run blew up: the run is stopped.
@@ -95,8 +93,7 @@ def ingest_segment(seg_dir: Path, window: Window, stage: str, dt: float, first_s
                 info.update(kept_particles=True,
                             phi_surface=phi_surface(cols["position"], cols["radius"], window),
                             phi_bulk=phi_bulk(cols["position"], cols["radius"], window))
-                radius_by_id = dict(zip(cols["id"].tolist(), cols["radius"].tolist(),
-                                        strict=True))
+                radius_by_id = (cols["id"], cols["radius"])  # ids sorted above
             for kind, units in (("pairs", _PAIR_UNITS), ("walls", _WALL_UNITS)):
                 if kind not in kinds:
                     continue
@@ -109,8 +106,9 @@ def ingest_segment(seg_dir: Path, window: Window, stage: str, dt: float, first_s
                 if kind == "pairs":
                     info["n_contacts"] = len(snap)
                     if len(snap) and radius_by_id is not None:
-                        ri = np.array([radius_by_id[i] for i in snap["id_i"].tolist()])
-                        rj = np.array([radius_by_id[i] for i in snap["id_j"].tolist()])
+                        ids, rad = radius_by_id
+                        ri = rad[np.searchsorted(ids, snap["id_i"])]
+                        rj = rad[np.searchsorted(ids, snap["id_j"])]
                         ratio = float(np.max(snap["overlap"] / np.minimum(ri, rj)))
                         info["max_overlap_ratio"] = ratio
                         if ratio > max_overlap_ratio:
