@@ -129,3 +129,20 @@ def test_readme_key_table_is_the_generated_one():
     table = text.split("<!-- keys:start (generated: taplab protocols --keys) -->\n")[1]
     assert table.split("\n<!-- keys:end -->")[0] == markdown(), (
         "README's key table is stale: paste the output of 'taplab protocols --keys'")
+
+
+@pytest.mark.liggghts
+def test_a_stage_of_zero_taps_is_a_valid_no_op(tmp_path, monkeypatch):
+    """fig1-compaction's first curve has 0 strong taps: the stage must pass through."""
+    from taplab.workflow.runner import RunOptions, Runner
+
+    monkeypatch.setenv("TAPLAB_CACHE", "off")
+    doc = {"scene": {"cell": {"window_x_diameters": 4.0, "window_y_diameters": 4.0,
+                              "fill_height_diameters": 3.0},
+                     "vibration": {"cycles": 1}, "relaxation": {"max_s": 1e-3}},
+           "stages": [{"kind": "prepare"}, {"kind": "compact", "taps": 0,
+                                            "amplitude_m": 3e-7},
+                      {"kind": "gentle", "taps": 1}]}
+    s = Runner(protocol.from_dict(doc), tmp_path / "r", RunOptions(progress=False)).run()
+    assert s["status"] == "complete"
+    assert [t["stage"] for t in s["taps"]] == ["gentle"]

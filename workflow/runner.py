@@ -164,6 +164,7 @@ class Runner:
             if done is None:
                 return False
             taps_done, restart = done
+            sdir.mkdir(parents=True, exist_ok=True)  # a stage of 0 taps has no segment
             (sdir / "done").write_text(key + "\n")
             stagecache.store(cache, key, sdir)
         return True
