@@ -134,7 +134,7 @@ def test_readme_key_table_is_the_generated_one():
 @pytest.mark.liggghts
 def test_a_stage_of_zero_taps_is_a_valid_no_op(tmp_path, monkeypatch):
     """fig1-compaction's first curve has 0 strong taps: the stage must pass through."""
-    from taplab.workflow.runner import RunOptions, Runner
+    from taplab.workflow.runner import Runner, RunOptions
 
     monkeypatch.setenv("TAPLAB_CACHE", "off")
     doc = {"scene": {"cell": {"window_x_diameters": 4.0, "window_y_diameters": 4.0,
