@@ -58,6 +58,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compact", type=int, default=None, help="strong taps (default 4)")
     ap.add_argument("--gentle", type=int, default=None, help="gentle taps (default 10)")
     ap.add_argument("--no-bad-grid", action="store_true", help="skip the 2 1 1 grid run")
+    ap.add_argument("--retime", type=int, default=1,
+                    help="rounds of re-running each run's compaction segment, interleaved "
+                    "(np=1, np=2, ...), best time kept: on a shared machine the load drifts "
+                    "between the main runs, and only interleaved timings compare ranks fairly")
     ap.add_argument("--work", default=None, help="keep run directories here (default: temp)")
     ap.add_argument("--out", default=str(OUT), help="where the JSON and PNG go")
     args = ap.parse_args(argv)
@@ -100,12 +104,14 @@ def main(argv: list[str] | None = None) -> int:
         steps = sum(t["steps"] for t in taps)
         lig = stage_time(root)
         gentle_phi = [t["phi_bulk"] for t in summary["taps"] if t["stage"] == "gentle"]
-        res[label] = {**obs, "np": np_ranks, "grid": grid, "wall_s": wall, "liggghts_s": lig,
+        res[label] = {**obs, "np": np_ranks, "grid": grid, "root": root, "wall_s": wall,
+                      "liggghts_s": lig,
                       "steps": steps, "phi_gentle": gentle_phi,
                       "s_per_particle_step": lig / (obs["n_particles"] * steps),
                       "particle_steps_per_s": obs["n_particles"] * steps / lig}
         print(f"  ran {label:<18} {wall:7.1f} s", file=sys.stderr, flush=True)
 
+    retimed = retime(res, work, args.retime)
     ref = res["np=1"]
     rows = []
     for label, r in res.items():
@@ -124,7 +130,9 @@ def main(argv: list[str] | None = None) -> int:
                      "F": float(np.mean(r["F"])), "F_sem": _sem(r["F"]),
                      "z_F": zF if label != "np=1" else 0.0,
                      "dr_nm": float(np.median(r["dr"]) * 1e9),
-                     "z_dr": zdr if label != "np=1" else 0.0})
+                     "z_dr": zdr if label != "np=1" else 0.0,
+                     "retimed_compact_s": retimed.get(label),
+                     "retimed_speedup": retimed["np=1"] / retimed[label] if retimed else None})
     head = (f"{'run':<18}{'N':>6}{'LIGGGHTS s':>11}{'speed-up':>9}{'Mpart-step/s':>13}"
             f"{'phi_c':>8}{'phi_g':>8}{'z_phi':>7}{'Z':>6}{'F':>8}{'+-':>7}{'z_F':>6}"
             f"{'dr nm':>7}{'z_dr':>6}")
@@ -135,6 +143,10 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['particle_steps_per_s'] / 1e6:>13.2f}{r['phi_compacted']:>8.4f}"
               f"{r['phi_gentle_mean']:>8.4f}{r['z_phi']:>7.2f}{r['Z']:>6.2f}{r['F']:>8.4f}"
               f"{r['F_sem']:>7.4f}{r['z_F']:>6.2f}{r['dr_nm']:>7.2f}{r['z_dr']:>6.2f}")
+    if retimed:
+        print(f"interleaved re-timing of the compaction segment, best of {args.retime}: " +
+              ", ".join(f"{k} {v:.1f} s (x{retimed['np=1'] / v:.2f})"
+                        for k, v in retimed.items()))
     agree = all(abs(r[k]) < 2.0 for r in rows for k in ("z_F", "z_dr", "z_phi")
                 if math.isfinite(r[k]))
     print(f"observables agree within 2 standard errors: {agree}")
@@ -149,6 +161,23 @@ def main(argv: list[str] | None = None) -> int:
     if not args.work:
         shutil.rmtree(work, ignore_errors=True)
     return 0
+
+
+def retime(res: dict, work: Path, rounds: int) -> dict[str, float]:
+    """Best LIGGGHTS time of each run's compaction segment, re-run in interleaved rounds."""
+    from taplab.workflow import liggghts
+
+    if rounds < 1:
+        return {}
+    best: dict[str, float] = {}
+    for _ in range(rounds):
+        for label, r in res.items():
+            seg = r["root"] / "stages" / "01-compact" / "seg0000"
+            launcher = liggghts.Launcher.default(r["np"])
+            t0 = time.perf_counter()
+            liggghts.run_deck(launcher, seg / "deck.in")
+            best[label] = min(best.get(label, float("inf")), time.perf_counter() - t0)
+    return best
 
 
 def projection(rows: list[dict], one: dict) -> dict:
