@@ -1,6 +1,9 @@
 """The DEM cost-error map: what each scaling knob costs in wall time and in accuracy.
 
-Run:  .venv/bin/python benchmarks/bench_dem_knobs.py [--quick] [--knobs E,dt,...] [--np 1]
+Run:  .venv/bin/python benchmarks/bench_dem_knobs.py [--quick] [--knobs E,dt,...]
+
+``--quick`` (15 runs, the reference being 14x the default's cost) took ~8 min on this shared
+2-core machine at a load of 3-5; rerunning with the same ``--work`` reuses finished runs.
 
 Every configuration runs the same small protocol on the real LIGGGHTS: a prepared pack,
 ``--compact`` strong (300 nm) taps, then ``--gentle`` gentle (50 nm) taps whose every rest state

@@ -147,9 +147,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"interleaved re-timing of the compaction segment, best of {args.retime}: " +
               ", ".join(f"{k} {v:.1f} s (x{retimed['np=1'] / v:.2f})"
                         for k, v in retimed.items()))
-    agree = all(abs(r[k]) < 2.0 for r in rows for k in ("z_F", "z_dr", "z_phi")
+    # z_phi is printed but not part of the verdict: phi over the gentle taps of one pack hardly
+    # moves, so its tap-to-tap spread is far below the pack-to-pack scatter (~0.003 in the
+    # knob map) that a different rank count's chaotic trajectory amounts to
+    agree = all(abs(r[k]) < 2.0 for r in rows for k in ("z_F", "z_dr")
                 if math.isfinite(r[k]))
-    print(f"observables agree within 2 standard errors: {agree}")
+    dphi = max(abs(r["phi_gentle_mean"] - rows[0]["phi_gentle_mean"]) for r in rows)
+    print(f"F and displacement agree within 2 standard errors: {agree}; largest phi "
+          f"difference {dphi:.1e}")
     proj = projection(rows, res["np=1"])
     name = "mpi_quick" if args.quick else "mpi"
     with open(out / f"{name}.json", "w") as fh:
