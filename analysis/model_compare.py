@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from taplab.analysis import fits
+from taplab.analysis.numerics import hessian
 from taplab.workflow.errors import ConfigError, InputError
 
 CONTINUOUS = "continuous"
@@ -502,12 +503,7 @@ def fit_paper_model(c: DEMContacts, clock: str = TAPS, fit_time_scale: bool = Fa
     # Numerical curvature of chi2 in ln x (with the time scale profiled out if free).
     h = 1e-3
     if fit_time_scale:
-        H = np.empty((2, 2))
-        for i in range(2):
-            for j in range(2):
-                ei, ej = np.eye(2)[i] * h, np.eye(2)[j] * h
-                H[i, j] = (chi2(p + ei + ej) - chi2(p + ei - ej) - chi2(p - ei + ej)
-                           + chi2(p - ei - ej)) / (4 * h * h)
+        H = hessian(chi2, p, h)
         try:
             cov = 2 * np.linalg.inv(H) * infl
         except np.linalg.LinAlgError:

@@ -552,14 +552,9 @@ def omega_y(depth: np.ndarray, yielded: np.ndarray, edges: np.ndarray | None = N
 
 def _stderr_ln_ds(nll, x) -> float:
     """Standard error of ln dsigma from the numerical Hessian of the likelihood."""
-    h = 1e-3
-    x = np.asarray(x, float)
-    hess = np.empty((2, 2))
-    for a in range(2):
-        for b in range(2):
-            e_a, e_b = np.eye(2)[a] * h, np.eye(2)[b] * h
-            hess[a, b] = (nll(x + e_a + e_b) - nll(x + e_a - e_b) - nll(x - e_a + e_b)
-                          + nll(x - e_a - e_b)) / (4 * h * h)
+    from taplab.analysis.numerics import hessian
+
+    hess = hessian(nll, x)
     try:
         cov = np.linalg.inv(hess)
     except np.linalg.LinAlgError:
