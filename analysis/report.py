@@ -321,7 +321,7 @@ def render_html(data: ReportData) -> str:
     tmpl = env.from_string(_TEMPLATE)
     return tmpl.render(
         name=data.root.name, root=str(data.root),
-        when=_dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        when=_dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         notes=data.notes, run_attrs=[(k, fmt(v)) for k, v in data.run_attrs.items()],
         params=sections(_ordered_params(data.params)), summary=sections(data.summary),
         groups=data.grouped(),

@@ -12,10 +12,10 @@ from __future__ import annotations
 import copy
 import json
 import math
+import tomllib
 from pathlib import Path
 
 import pytest
-import tomllib
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from taplab.workflow import cmd_run, diskspace, protocol, render_all, store

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import pytest
 import tomllib
+
+import pytest
 from taplab.workflow import protocol, schedule
 from taplab.workflow.cli import main
 from taplab.workflow.errors import InputError

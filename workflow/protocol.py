@@ -17,12 +17,12 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import tomllib
 from taplab.workflow import schedule
 from taplab.workflow.errors import ConfigError, InputError
 from taplab.workflow.fields import inputs_only, load, spec, to_dict
