@@ -6,8 +6,12 @@ The same protocol (a prepared pack shared by all runs, ``--compact`` strong taps
 gentle taps with every rest state kept) runs on
 
   np=1                      one rank
-  np=2 grid 1 1 *           two ranks split along the tall axis (taplab's 'auto' grid)
-  np=2 grid 2 1 1           two ranks split across x (a poor grid for a tall thin column)
+  np=2 auto (* * 1)         two ranks split across the width (taplab's 'auto' grid)
+  np=2 grid 1 1 *           two ranks split along the tall axis, at half the box height
+
+The box is as tall as the insertion region (beads poured at phi ~ 0.3), about twice the
+settled pile, and LIGGGHTS cuts it into equal slabs: '1 1 *' puts every bead on the lower
+rank, which is why 'auto' never splits z.
 
 LIGGGHTS on 1 and 2 ranks differs in the 5th digit, and a granular pack amplifies that, so the
 runs are not expected to be identical: the observables (phi after the compaction, coordination,
@@ -57,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--width", type=float, default=6.0, help="window width and thickness (d)")
     ap.add_argument("--compact", type=int, default=None, help="strong taps (default 4)")
     ap.add_argument("--gentle", type=int, default=None, help="gentle taps (default 10)")
-    ap.add_argument("--no-bad-grid", action="store_true", help="skip the 2 1 1 grid run")
+    ap.add_argument("--no-bad-grid", action="store_true", help="skip the 1 1 * grid run")
     ap.add_argument("--retime", type=int, default=1,
                     help="rounds of re-running each run's compaction segment, interleaved "
                     "(np=1, np=2, ...), best time kept: on a shared machine the load drifts "
@@ -80,15 +84,15 @@ def main(argv: list[str] | None = None) -> int:
                          fill_height_diameters=height)
     base_doc = protocol_doc(scene, compact, gentle)
     base = protocol.from_dict(base_doc)
-    runs = [("np=1", 1, "auto"), ("np=2 grid 1 1 *", 2, "auto")]
+    runs = [("np=1", 1, "auto"), ("np=2 auto (* * 1)", 2, "auto")]
     if not args.no_bad_grid:
-        runs.append(("np=2 grid 2 1 1", 2, "2 1 1"))
+        runs.append(("np=2 grid 1 1 *", 2, "1 1 *"))
     res = {}
     for label, np_ranks, grid in runs:
         doc = copy.deepcopy(base_doc)
         doc["scene"]["numerics"] = {**doc["scene"]["numerics"], "processors": grid}
         proto = protocol.from_dict(doc)
-        slug = label.replace(" ", "_").replace("*", "s")
+        slug = label.replace(" ", "_").replace("*", "s").replace("(", "").replace(")", "")
         # One prepared pack for all (on one rank): the comparison is of the taps. Each run
         # gets a cache holding only that preparation, since the rank count is not part of a
         # stage's key and the other stages would otherwise be reused from the np=1 run.

@@ -38,7 +38,8 @@ def test_decks_hold_no_absolute_path_and_mpi_grid_only_for_several_ranks():
         if name.endswith(".in"):
             assert "/work" not in text and "/tmp" not in text and "/home" not in text
             assert "processors" not in text
-    assert all("processors      1 1 *" in t for n, t in two.items() if n.endswith(".in"))
+    # z is never split by default: the upper half of the box holds no beads
+    assert all("processors      * * 1" in t for n, t in two.items() if n.endswith(".in"))
 
 
 def test_tap_segment_runs_whole_periods_with_the_derived_step():

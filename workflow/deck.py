@@ -132,7 +132,11 @@ def _common(proto: Protocol, stage_index: int, np_ranks: int, contacts: bool) ->
     wall_cols, wall_fmt = _columns(WALL_KEYWORDS, "wgl")
     procs = None
     if np_ranks > 1:
-        procs = "1 1 *" if scene.numerics.processors == "auto" else scene.numerics.processors
+        # The box is as tall as the insertion region (beads poured at insert_phi ~ 0.3), about
+        # twice the settled pile, and LIGGGHTS cuts it into equal slabs: a z split leaves the
+        # upper ranks empty (np=2 '1 1 *': 1.07x, '2 1 1': 1.72x, bench_mpi.py). LIGGGHTS 3.8
+        # has no 'balance', and change_box is refused after read_restart, so split x and y only.
+        procs = "* * 1" if scene.numerics.processors == "auto" else scene.numerics.processors
     prep = proto.stages[0]
     return {
         "stage_key": proto.stage_hash(stage_index), "stage_index": stage_index,

@@ -259,8 +259,9 @@ class Numerics:
                                       source="notes: stable to ~0.5 t_R in a hard impact test")
     force_dt: bool = spec(False, doc="accept a dt_fraction above max_stable_fraction")
     skin_diameters: float = spec(0.2, lo=0.01, hi=2.0, doc="neighbour skin in bead diameters")
-    processors: str = spec("auto", doc="LIGGGHTS processors grid, e.g. '1 1 *'; 'auto' splits "
-                           "along the tall axis")
+    processors: str = spec("auto", doc="LIGGGHTS processors grid, e.g. '2 2 1'; 'auto' is "
+                           "'* * 1': the box is ~2x the pile's height and equal z slabs would "
+                           "leave the upper ranks without beads")
 
     def validate(self, path: str, source: str | None) -> None:
         if self.dt_fraction > self.max_stable_fraction and not self.force_dt:
