@@ -22,7 +22,8 @@ def main(args: argparse.Namespace) -> int:
     from taplab.workflow import protocol, render_all, store
     from taplab.workflow.errors import InputError
 
-    if args.np < 1:
+    # argparse hands '--np=--' through as [] without calling type=int
+    if not isinstance(args.np, int) or args.np < 1:
         raise InputError("--np", args.np, "an integer >= 1")
     for label, proto in protocol.read_variants(args.protocol):
         out = args.out / label if label else args.out

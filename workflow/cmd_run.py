@@ -41,7 +41,8 @@ def main(args: argparse.Namespace) -> int:
     from taplab.workflow.errors import InputError
     from taplab.workflow.runner import Runner, RunOptions
 
-    if args.np < 1:
+    # argparse hands '--np=--' through as [] without calling type=int
+    if not isinstance(args.np, int) or args.np < 1:
         raise InputError("--np", args.np, "an integer >= 1")
     found = protocol.read_variants(args.protocol)
     base_name = found[0][1].name.split("[")[0]
