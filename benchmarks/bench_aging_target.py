@@ -97,6 +97,11 @@ def build(doc: dict, scene: dict, gentle_amp: float, gentle: int, compact_taps: 
     return protocol.from_dict({"name": "bench-aging", "scene": scene, "stages": stages})
 
 
+def stage_dir(proto, index: int) -> str:
+    """The folder name of stage ``index`` in a run directory (layout: NN-kind)."""
+    return f"{index:02d}-{proto.stages[index].kind}"
+
+
 def main(argv: list[str] | None = None) -> int:
     from bench_dem_knobs import compare, observables
     from taplab.workflow import stagecache
@@ -141,14 +146,16 @@ def main(argv: list[str] | None = None) -> int:
         if lab != "base":
             # the gentle taps of every configuration start from the base's compacted pack
             for i in (0, 1):
-                stagecache.store(cache, proto.stage_hash(i),
-                                 work / "base" / "stages" / base_proto.stage_names()[i])
+                src = work / "base" / "stages" / stage_dir(base_proto, i)
+                if not (src / "done").exists():
+                    raise SystemExit(f"the base run's stage {src} is not finished")
+                stagecache.store(cache, proto.stage_hash(i), src)
         t0 = time.perf_counter()
         summary = Runner(proto, work / lab, RunOptions(np=args.np, progress=False)).run()
         wall = time.perf_counter() - t0
         obs = observables(work / lab)
         gentle_s = sum(json.loads(p.read_text())["liggghts_s"] for p in
-                       (work / lab / "stages" / proto.stage_names()[2]).glob("seg*/record.json"))
+                       (work / lab / "stages" / stage_dir(proto, 2)).glob("seg*/record.json"))
         obs.update(label=lab, wall_s=wall, gentle_liggghts_s=gentle_s,
                    dt_s=summary["timestep_s"])
         results[lab] = obs

@@ -137,6 +137,7 @@ class Runner:
         """Run (or resume, or skip if finished) the whole protocol; return the summary."""
         self.rundir.prepare()
         with self.rundir.locked():
+            store.sweep_stale(self.layout.root)
             old = self._read_summary()
             if old and old.get("status") == "complete":
                 return old

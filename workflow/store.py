@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,13 +18,48 @@ from typing import Any
 
 import numpy as np
 
+PART = ".part"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def sweep_stale(root: str | os.PathLike[str]) -> list[Path]:
+    """Remove temporary files under ``root`` left by writers that were killed; return them.
+
+    A temporary file is ``.<target>.<pid>.<random>.part``; it is stale when no process has that
+    pid. Files of a live writer (or of the old unnamed form) are left alone.
+    """
+    removed = []
+    for p in Path(root).rglob(f".*{PART}"):
+        parts = p.name[: -len(PART)].split(".")
+        pid = parts[-2] if len(parts) >= 4 else ""
+        if pid.isdigit() and not _alive(int(pid)):
+            with contextlib.suppress(OSError):
+                if p.is_dir():
+                    shutil.rmtree(p)
+                else:
+                    p.unlink()
+                removed.append(p)
+    return removed
+
 
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path; on success rename it over ``target``, on failure remove it."""
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+    # the writer's pid is in the name, so that a file left by a killed writer can be told from
+    # one being written (sweep_stale)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.", suffix=PART,
+                               dir=target.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     # mkstemp creates 0600; give the file the mode a plain open() would
