@@ -13,7 +13,8 @@ tap-to-tap statistical error printed next to it.
 
 Configurations (``--configs``, comma separated):
 
-  base         aging.toml as shipped (E = 10 MPa, dt = 0.15 t_R, 2 cycles, 1 kHz, quiet 1e-8)
+  base         aging.toml at the paper's 1 kHz (E = 10 MPa, dt = 0.15 t_R, 2 cycles, quiet
+               1e-8; 300 and 50 nm); aging.toml as shipped is ``freq=250``
   E=<Pa>       Young's modulus of the gentle taps
   freq=<Hz>    drive frequency at the base peak acceleration (amplitude scaled as 1/f^2):
                a Hertzian pile's own frequencies scale as E^(1/3), so 1 kHz on 10 MPa beads is
@@ -50,10 +51,22 @@ BUDGET_S = 2 * 3600.0
 
 
 def aging_doc() -> dict:
+    """aging.toml with the paper's drive: 1 kHz, amplitudes at the shipped peak accelerations.
+
+    The shipped file runs at a lower frequency with amplitudes scaled as 1/f^2; the map starts
+    from the experiment's 1 kHz so that ``freq=<shipped>`` is the shipped protocol itself.
+    """
     from importlib import resources
 
     path = resources.files("taplab.inputs") / "protocols" / "aging.toml"
-    return tomllib.loads(path.read_text())
+    doc = tomllib.loads(path.read_text())
+    vib = doc["scene"].setdefault("vibration", {})
+    scale = (float(vib.get("frequency_hz", 1000.0)) / 1000.0) ** 2
+    vib["frequency_hz"] = 1000.0
+    for st in doc["stages"]:
+        if "amplitude_m" in st:
+            st["amplitude_m"] *= scale
+    return doc
 
 
 def config_scene(label: str, base_scene: dict) -> tuple[dict, float]:
@@ -108,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     from taplab.workflow.runner import Runner, RunOptions
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--configs", default="base,E=3e7,freq=465,reference",
+    ap.add_argument("--configs", default="base,E=3e7,freq=465,freq=250,reference",
                     help="comma-separated configurations (see the module docstring)")
     ap.add_argument("--gentle", type=int, default=12, help="gentle taps per configuration")
     ap.add_argument("--compact", type=int, default=None,
