@@ -147,3 +147,17 @@ def test_a_stage_of_zero_taps_is_a_valid_no_op(tmp_path, monkeypatch):
     s = Runner(protocol.from_dict(doc), tmp_path / "r", RunOptions(progress=False)).run()
     assert s["status"] == "complete"
     assert [t["stage"] for t in s["taps"]] == ["gentle"]
+
+
+@pytest.mark.parametrize("name", ["default", "aging", "fig1-compaction"])
+def test_shipped_taps_have_the_papers_peak_accelerations(name):
+    """Whatever the drive frequency, strong taps are the paper's 300 nm and gentle ones its
+    50 nm at 1 kHz in peak acceleration (aging.toml runs 250 Hz with amplitudes x 16)."""
+    import dataclasses
+
+    for _, proto in protocol.read_variants(name):
+        vib = proto.scene.vibration
+        paper = dataclasses.replace(vib, frequency_hz=1000.0)
+        for st in proto.stages[1:]:
+            want = paper.gamma(50e-9 if st.kind == "gentle" else 300e-9)
+            assert vib.gamma(st.amplitude_m) == pytest.approx(want, rel=1e-9), (st.kind,)
