@@ -228,7 +228,8 @@ def test_the_toml_writer_round_trips_the_tiny_protocol(tmp_path):
 NOT_NUMBERS = ["nan", "inf", "-inf", "", "x", "1,2", "-", "0x"]
 BAD = {
     "deck": {"--np": ["0", "-3", "1.5", "--", *NOT_NUMBERS]},
-    "run": {"--np": ["0", "-1", "2.0", "--", *NOT_NUMBERS], "--liggghts": ["/nonexistent/liggghts"]},
+    "run": {"--np": ["0", "-1", "2.0", "--", *NOT_NUMBERS],
+            "--liggghts": ["/nonexistent/liggghts"]},
     "model": {"--dsigma": ["0", "-1", "1e400", *NOT_NUMBERS], "--sigma0": ["0", "-2", "nan"],
               "--mu": ["0", "-1", "inf"], "--times": ["-1", "3,1", "", "nan", "a"],
               "--level": ["0", "1", "nan", "2"], "--nodes": ["0", "1", "65", "-4", "x"],
