@@ -222,6 +222,7 @@ def plot(rows: list[dict], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.5))
     for r in rows:
@@ -232,7 +233,10 @@ def plot(rows: list[dict], path: Path) -> None:
     a1.axhspan(-TARGET, TARGET, color="0.9", label="within 10% of the reference")
     a1.axvline(BUDGET_S / 3600.0, color="k", ls=":", label="2 h budget")
     a1.set_xscale("log")
-    a1.set_xlabel("projected time of aging.toml's 1000 gentle taps (h, 1 rank, this load)")
+    a1.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+    a1.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    a1.set_xticks([1, 2, 5, 10, 20])
+    a1.set_xlabel("projected time of 1000 gentle taps (h, 1 rank, this load)")
     a1.set_ylabel("F / F_reference - 1")
     a1.legend(fontsize=8)
     for r in rows:
