@@ -116,7 +116,7 @@ def stage_dir(proto, index: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from bench_dem_knobs import compare, observables
+    from bench_dem_knobs import SKIP_GENTLE, compare, observables
     from taplab.workflow import stagecache
     from taplab.workflow.runner import Runner, RunOptions
 
@@ -207,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['ks_noise']:>6.3f}{r['dr_nm']:>7.2f}{r['dr_ratio']:>7.2f}")
     meta = {"aging_scene": doc["scene"], "gentle_taps": args.gentle,
             "compact_taps": compact_taps, "np": args.np,
-            "skip_gentle": __import__("bench_dem_knobs").SKIP_GENTLE,
+            "skip_gentle": SKIP_GENTLE,
             "target_rel_F": TARGET, "budget_s": BUDGET_S, "load_average": os.getloadavg(),
             "base_phi_compacted": base["phi"]}
     with open(out / "aging_target.json", "w") as fh:

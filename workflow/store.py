@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -23,11 +22,11 @@ PART = ".part"
 
 def _alive(pid: int) -> bool:
     try:
-        os.kill(pid, 0)
+        os.kill(pid, 0)  # signal 0: existence only (PermissionError: exists, not ours)
     except ProcessLookupError:
         return False
     except PermissionError:
-        return True
+        pass
     return True
 
 
@@ -43,10 +42,7 @@ def sweep_stale(root: str | os.PathLike[str]) -> list[Path]:
         pid = parts[-2] if len(parts) >= 4 else ""
         if pid.isdigit() and not _alive(int(pid)):
             with contextlib.suppress(OSError):
-                if p.is_dir():
-                    shutil.rmtree(p)
-                else:
-                    p.unlink()
+                p.unlink()
                 removed.append(p)
     return removed
 
