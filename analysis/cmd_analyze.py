@@ -45,7 +45,8 @@ def register(subparsers) -> None:
             "sliding_fraction in summary.json); per tap amplitude the measured omega_y(depth) "
             "and the distribution of renewed contacts P_rej. Results go to run.h5 under "
             "/analysis and figures to RUN/figures."))
-    p.add_argument("run", metavar="RUN", help="run directory (holds params.json and run.h5)")
+    p.add_argument("run", metavar="RUN", help="run directory (holds params.json and run.h5), "
+                   "or a sweep's directory: every run directory in it is analysed")
     p.add_argument("--slip-tolerance", type=float, default=None,
                    help="slip above which a contact slid, in units of its spring length at the "
                         "Coulomb limit mu F_n / k_t (default 1e-2)")
@@ -61,7 +62,21 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    """Entry point of ``taplab analyze``."""
+    """Entry point of ``taplab analyze`` (one run, or every member of a sweep directory)."""
+    import argparse
+
+    from taplab.analysis import sweeps
+
+    found = sweeps.members(Path(args.run))
+    if not found:
+        return _run_one(args)
+    for member in found:
+        print(f"== {member}")
+        _run_one(argparse.Namespace(**{**vars(args), "run": str(member)}))
+    return 0
+
+
+def _run_one(args) -> int:
     from taplab.workflow.layout import RunLayout
 
     root = Path(args.run)

@@ -25,7 +25,8 @@ def register(subparsers) -> None:
             "DEM's yield fraction with the trap model. Writes RUN/fit.json and "
             "RUN/figures/fit_*.png."),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("run", type=Path, help="run directory (holds run.h5)")
+    p.add_argument("run", type=Path, help="run directory (holds run.h5), or a sweep's "
+                   "directory: every run in it is fitted and drawn in one tau(t_w) figure")
     p.add_argument("--stage", default=None,
                    help="name of the probing stage whose taps count as t_w; None picks the "
                         "stage of weakest tap amplitude that has kept rest states")
@@ -72,11 +73,15 @@ def main(args: argparse.Namespace) -> int:
     """Run the fit stage; returns the exit code."""
     import h5py
     import numpy as np
-    from taplab.analysis import aging, dws, model_compare
+    from taplab.analysis import aging, dws, fit_sweep, model_compare, sweeps
     from taplab.workflow import store
     from taplab.workflow.errors import ConfigError, InputError
     from taplab.workflow.layout import RunLayout
 
+    found = sweeps.members(Path(args.run))
+    if found:
+        fit_sweep.fit_sweep(Path(args.run), found, args, main)
+        return 0
     lay = RunLayout(Path(args.run))
     if not lay.h5.is_file():
         raise InputError("RUN", str(args.run), "a run directory holding run.h5")
@@ -224,36 +229,29 @@ def _trap_block(contacts, out: dict, args: argparse.Namespace):
 def _figures(lay, args: argparse.Namespace, res, hertz, out: dict, curve, contacts, scores,
              exp_fit, force_models) -> list[Path]:
     """Figs. 1-3 from the DEM and the model comparison; returns the paths written."""
-    import h5py
-    from taplab.analysis import aging, fit_figures
+    from taplab.analysis import fit_figures
     from taplab.workflow import store
     from taplab.workflow.errors import InputError
 
     figures = []
     lay.figures.mkdir(parents=True, exist_ok=True)
     figures.append(fit_figures.correlation_functions(res, lay.figures / "fit_g_tw.png"))
-    curves = [_curve(out, f"this run, $\\phi_s$ = {_fmt(out['phi_s'])}")]
+    curves = [tau_curve(out, f"this run, $\\phi_s$ = {_fmt(out['phi_s'])}")]
     if hertz is not None:
         figures.append(fit_figures.correlation_functions(
             hertz, lay.figures / "fit_g_tw_hertz.png"))
-        curves.append(_curve(out["hertz_rescaled"], "this run, Hertz-rescaled"))
+        curves.append(tau_curve(out["hertz_rescaled"], "this run, Hertz-rescaled"))
     for other in args.compare:
         try:
             o = store.read_json(Path(other) / "fit.json")
         except (OSError, ValueError) as exc:
             raise InputError("--compare", str(other), f"a run with fit.json ({exc})"
                              ) from None
-        curves.append(_curve(o, f"{Path(other).name}, $\\phi_s$ = {_fmt(o.get('phi_s'))}"))
+        curves.append(tau_curve(o, f"{Path(other).name}, $\\phi_s$ = {_fmt(o.get('phi_s'))}"))
     figures.append(fit_figures.tau_vs_tw(curves, lay.figures / "fit_tau_tw.png"))
     comp_curves = [curve] if curve else []
     for other in args.compare:
-        try:
-            with h5py.File(Path(other) / "run.h5", "r") as h5o:
-                t_o = aging.read_taps(h5o)
-        except OSError:
-            continue
-        st_o = _probing_stage_of(t_o)
-        c_o = _compaction(t_o, st_o, f"{Path(other).name}")[1]
+        c_o = compaction_curve_of(Path(other), Path(other).name)
         if c_o:
             comp_curves.append(c_o)
     if comp_curves:
@@ -302,7 +300,7 @@ def _fmt(v) -> str:
     return "n/a" if v is None else f"{v:.3g}"
 
 
-def _curve(out: dict, label: str) -> dict:
+def tau_curve(out: dict, label: str) -> dict:
     beta = out.get("beta", {})
     return {"t_w": out["tau"]["t_w"], "tau": out["tau"]["tau"], "tau_err": out["tau"]["tau_err"],
             "label": label, "beta": beta.get("value"), "ln_A": beta.get("ln_A")}
@@ -322,6 +320,22 @@ def _phi_s(taps: dict, stage: str) -> float | None:
     i = idx[0] - 1 if idx[0] > 0 else idx[0]
     v = float(np.asarray(taps[col])[i])
     return v if np.isfinite(v) else None
+
+
+def compaction_curve_of(run: Path, label: str) -> dict | None:
+    """The compaction curve (with its fits) of another run, for a figure of several runs.
+
+    ``None`` if the run has no readable ``run.h5`` or no phi column.
+    """
+    import h5py
+    from taplab.analysis import aging
+
+    try:
+        with h5py.File(Path(run) / "run.h5", "r") as h5:
+            taps = aging.read_taps(h5)
+    except OSError:
+        return None
+    return _compaction(taps, _probing_stage_of(taps), label)[1]
 
 
 def _probing_stage_of(taps: dict) -> str | None:

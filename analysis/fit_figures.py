@@ -248,3 +248,37 @@ def _force_panel(plt, ax, contacts, force_models):
     ax.set_xlabel(r"normal force $\sigma_n/\sigma_0$ [1]")
     ax.set_ylabel(r"density $P(\sigma_n)$ [1/$\sigma_0$] (lines: model)")
     ax.legend(fontsize=7)
+
+
+def exponents_vs_phi(rows: Sequence[dict], path: Path) -> Path:
+    """alpha and beta against phi_s for the members of a sweep, with the experiment's bands.
+
+    Parameters
+    ----------
+    rows
+        One dict per run: ``phi_s``, ``alpha``, ``beta`` and their ``*_ci95``, and the same with
+        the suffix ``_hertz`` (the Hertz-rescaled analysis); missing values are skipped.
+    """
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), sharex=True)
+    for ax, key, paper, band in ((axes[0], "alpha", PAPER_ALPHA, 0.2),
+                                 (axes[1], "beta", PAPER_BETA, 0.2)):
+        ax.axhspan(paper - band, paper + band, color="0.85",
+                   label=f"experiment: {paper} $\\pm$ {band}")
+        for suffix, fmt, name in (("", "o", "raw DEM"), ("_hertz", "s", "Hertz-rescaled")):
+            pts = [(r["phi_s"], r[key + suffix], r.get(f"{key}{suffix}_ci95")) for r in rows
+                   if r.get("phi_s") is not None and r.get(key + suffix) is not None]
+            if not pts:
+                continue
+            x = np.array([p[0] for p in pts])
+            y = np.array([p[1] for p in pts])
+            ci = np.array([p[2] if p[2] else (p[1], p[1]) for p in pts], float)
+            ax.errorbar(x, y, yerr=[y - ci[:, 0], ci[:, 1] - y], fmt=fmt, ms=5, capsize=3,
+                        mfc="none" if suffix else None, label=name)
+        ax.set_xlabel(r"$\phi_s$ (bulk, when the gentle taps start)")
+        ax.set_ylabel(fr"$\{key}$")
+        ax.legend(fontsize=7)
+    axes[0].set_title(r"stretching: $g = e^{-(t/\tau)^\alpha}$", fontsize=9)
+    axes[1].set_title(r"aging: $\tau \propto t_w^\beta$", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)

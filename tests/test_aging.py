@@ -203,3 +203,65 @@ def test_real_tiny_run_gentle_taps(tiny_run, capsys):
     # 4 kept states in the probing stage: the fit refuses with the count it needs.
     assert main(["fit", str(tiny_run), "--no-figures"]) == 2
     assert f">= {aging.MIN_STATES}" in capsys.readouterr().err
+
+
+def _aging_member(root, n_pre, c, seed):
+    """A run directory whose probe slab ages logarithmically (tau ~ t_w, see above)."""
+    rng = np.random.default_rng(seed)
+    x, M_prev, states = _lattice_pack(seed=seed, n=3000), 0.0, {}
+    for tw in [0, 1, 2, 4, 8, 16, 32, 64]:
+        M = c * np.log1p(tw / 1e-3)
+        x = x + rng.normal(0.0, np.sqrt((M - M_prev) / 3), x.shape)
+        M_prev = M
+        states[n_pre + tw] = x
+    root.mkdir(parents=True)
+    (root / "params.json").write_text("{}")
+    _write_run(root / "run.h5", states, n_pre=n_pre)
+    return root
+
+
+def test_sweep_members_are_ordered_by_value(tmp_path):
+    from taplab.analysis import sweeps
+
+    for name in ("taps=40", "taps=5", "taps=120", "notes"):
+        (tmp_path / name).mkdir()
+    for name in ("taps=40", "taps=5", "taps=120"):
+        (tmp_path / name / "params.json").write_text("{}")
+    assert [p.name for p in sweeps.members(tmp_path)] == ["taps=5", "taps=40", "taps=120"]
+    # a run directory is not a sweep, whatever it holds
+    assert sweeps.members(tmp_path / "taps=5") == []
+
+
+def test_cli_fit_of_a_sweep_fits_every_member_and_draws_them_together(tmp_path, capsys):
+    import json
+
+    from taplab.workflow.cli import main
+
+    sweep = tmp_path / "sweep"
+    _aging_member(sweep / "taps=40", n_pre=40, c=(1e-8) ** 2, seed=3)
+    _aging_member(sweep / "taps=5", n_pre=5, c=(8e-9) ** 2, seed=2)
+    short = sweep / "taps=80"
+    short.mkdir()
+    (short / "params.json").write_text("{}")
+    x0 = _lattice_pack(n=500)
+    _write_run(short / "run.h5", {81: x0, 82: x0, 84: x0}, n_pre=80)
+    assert main(["fit", str(sweep)]) == 0
+    out = json.loads((sweep / "fit.json").read_text())
+    rows = out["members"]
+    assert [r["label"] for r in rows] == ["taps=5", "taps=40"]
+    # phi_bulk = 0.60 + 0.01 ln(1 + n) at the last strong tap (see _write_run)
+    for r, n_pre in zip(rows, (5, 40), strict=True):
+        assert r["phi_s"] == pytest.approx(0.60 + 0.01 * np.log1p(n_pre))
+        # tau ~ t_w at both amplitudes of the random walk (as in the single-run test)
+        assert r["beta"] == pytest.approx(1.0, abs=0.2)
+        assert r["beta_ci95"][0] < r["beta"] < r["beta_ci95"][1]
+    # the member too short for a fit is named with the count it needs, not dropped silently
+    assert [f["label"] for f in out["not_fitted"]] == ["taps=80"]
+    assert f">= {aging.MIN_STATES}" in out["not_fitted"][0]["message"]
+    assert {"figures/fit_tau_tw.png", "figures/fit_exponents.png",
+            "figures/fit_compaction.png"} <= set(out["figures"])
+    for f in out["figures"]:
+        assert (sweep / f).stat().st_size > 1000
+    assert (sweep / "taps=5" / "fit.json").is_file()
+    assert main(["fit", str(sweep), "--compare", str(sweep / "taps=5")]) == 2
+    assert "--compare" in capsys.readouterr().err

@@ -1,0 +1,125 @@
+"""``taplab fit SWEEP``: every member of a sweep fitted, and the figures over several phi_s.
+
+The paper's Fig. 3 is tau(t_w) at several packing fractions phi_s, each prepared by its own
+compaction. A protocol that sweeps the number of strong taps (``fig3-aging``) runs one
+directory per value; this module fits each of them as ``taplab fit RUN`` does, then writes
+``SWEEP/fit.json`` (one row per member: phi_s, alpha, beta with intervals, raw and
+Hertz-rescaled, and the trap model's x) and the figures ``SWEEP/figures/fit_tau_tw.png``,
+``fit_tau_tw_hertz.png`` (Fig. 3), ``fit_compaction.png`` (Fig. 1) and ``fit_exponents.png``
+(alpha and beta against phi_s, with the experiment's values).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+
+
+def fit_sweep(root: Path, members: list[Path], args: argparse.Namespace,
+              fit_one: Callable[[argparse.Namespace], int]) -> dict:
+    """Fit every member with ``fit_one`` and write the sweep's ``fit.json`` and figures.
+
+    Parameters
+    ----------
+    root
+        The sweep directory.
+    members
+        Its run directories, in sweep order (:func:`taplab.analysis.sweeps.members`).
+    args
+        The parsed ``taplab fit`` options; each member is fitted with them (``--compare`` is
+        not passed on: the members are the comparison).
+    fit_one
+        ``taplab fit`` on one run directory.
+
+    Returns
+    -------
+    dict
+        What was written to ``root/fit.json``.
+    """
+    from taplab.analysis import sweeps
+    from taplab.workflow import store
+    from taplab.workflow.errors import InputError, TaplabError
+
+    if args.compare:
+        raise InputError("--compare", [str(c) for c in args.compare],
+                         "nothing with a sweep directory: its members are drawn together")
+    rows, fits, fitted, failed = [], [], [], []
+    for member in members:
+        print(f"== {member}")
+        try:
+            fit_one(argparse.Namespace(**{**vars(args), "run": member, "compare": ()}))
+        except TaplabError as exc:
+            # One member too short for a fit must not hide the others' results.
+            print(f"  not fitted: {exc}")
+            failed.append({"run": str(member), "label": sweeps.label(member),
+                           "message": str(exc)})
+            continue
+        fit = store.read_json(member / "fit.json")
+        fits.append(fit)
+        fitted.append(member)
+        rows.append(_row(member, sweeps.label(member), fit))
+    if not rows:
+        raise InputError("RUN", str(root), "a sweep with at least one member that can be "
+                         f"fitted; none could: {failed[0]['message']}")
+    out: dict = {"sweep": str(root), "members": rows, "not_fitted": failed,
+                 "phi_s_range": _range([r["phi_s"] for r in rows])}
+    out["figures"] = [] if args.no_figures else [
+        str(p.relative_to(root)) for p in _figures(root, fitted, fits, rows)]
+    store.write_json_atomic(root / "fit.json", out)
+    print(f"sweep fit: {len(rows)} runs, phi_s "
+          + ", ".join(_fmt(r["phi_s"], 4) for r in rows) + f" -> {root / 'fit.json'}")
+    for r in rows:
+        print(f"  {r['label']}: phi_s = {_fmt(r['phi_s'], 4)}, "
+              f"beta = {_fmt(r['beta'])} (Hertz-rescaled {_fmt(r['beta_hertz'])}), "
+              f"alpha = {_fmt(r['alpha'])} ({_fmt(r['alpha_hertz'])}), "
+              f"x = {_fmt(r['dsigma_over_sigma0'])}")
+    return out
+
+
+def _row(member: Path, label: str, fit: dict) -> dict:
+    hz = fit.get("hertz_rescaled", {})
+    trap = fit.get("trap_model", {})
+    row = {"run": str(member), "label": label, "phi_s": fit.get("phi_s"),
+           "n_rest_states": fit.get("n_rest_states"),
+           "dsigma_over_sigma0": trap.get("dsigma_over_sigma0"),
+           "dsigma_over_sigma0_ci95": trap.get("dsigma_over_sigma0_ci95")}
+    for suffix, block in (("", fit), ("_hertz", hz)):
+        for key in ("alpha", "beta"):
+            b = block.get(key) or {}
+            row[key + suffix] = b.get("value")
+            row[f"{key}{suffix}_ci95"] = b.get("ci95")
+        tab = block.get("tau", {})
+        row["n_tau" + suffix] = len(tab.get("t_w", []))
+    return row
+
+
+def _figures(root: Path, members: list[Path], fits: list[dict], rows: list[dict]) -> list[Path]:
+    from taplab.analysis import fit_figures
+    from taplab.analysis.cmd_fit import compaction_curve_of, tau_curve
+
+    fig_dir = root / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, pick in (("fit_tau_tw.png", lambda f: f),
+                       ("fit_tau_tw_hertz.png", lambda f: f.get("hertz_rescaled"))):
+        curves = [tau_curve(pick(f), f"{r['label']}, $\\phi_s$ = {_fmt(r['phi_s'], 3)}")
+                  for f, r in zip(fits, rows, strict=True)
+                  if pick(f) and "tau" in pick(f)]
+        if any(t > 0 for c in curves for t in c["t_w"]):
+            written.append(fit_figures.tau_vs_tw(curves, fig_dir / name))
+    comp = [c for m, r in zip(members, rows, strict=True)
+            if (c := compaction_curve_of(m, r["label"])) is not None]
+    if comp:
+        written.append(fit_figures.compaction(comp, fig_dir / "fit_compaction.png"))
+    written.append(fit_figures.exponents_vs_phi(rows, fig_dir / "fit_exponents.png"))
+    return written
+
+
+def _range(values: list) -> list[float] | None:
+    v = [x for x in values if x is not None]
+    return [min(v), max(v)] if v else None
+
+
+def _fmt(v, digits: int = 3) -> str:
+    return "n/a" if v is None else f"{v:.{digits}g}"

@@ -1,0 +1,78 @@
+"""A sweep through the real LIGGGHTS: run, analyze and fit on the sweep's directory."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.liggghts
+
+# the tiny scene with 0 or 2 strong taps, then 6 gentle ones all kept: 7 states in the
+# probing stage, one more than a fit needs (aging.MIN_STATES)
+SWEEP = """
+name = "tiny-sweep"
+sweep = { "stages[1].taps" = [0, 2] }
+[scene.cell]
+window_x_diameters = 5.0
+window_y_diameters = 5.0
+fill_height_diameters = 5.0
+[scene.vibration]
+cycles = 2
+[scene.relaxation]
+max_s = 8e-3
+[[stages]]
+kind = "prepare"
+seed = 15485863
+[[stages]]
+kind = "compact"
+amplitude_m = 300e-9
+taps = 2
+[[stages]]
+kind = "gentle"
+amplitude_m = 50e-9
+taps = 6
+keep_particles = "all"
+keep_contacts = "all"
+"""
+
+
+def test_sweep_runs_share_the_pack_and_fit_together(tmp_path, liggghts_bin):
+    from taplab.analysis import aging
+    from taplab.workflow.cli import main
+
+    proto = tmp_path / "sweep.toml"
+    proto.write_text(SWEEP)
+    out = tmp_path / "sweep"
+    assert main(["run", str(proto), "--out", str(out), "--quiet",
+                 "--liggghts", liggghts_bin]) == 0
+    runs = [out / "taps=0", out / "taps=2"]
+    packs = []
+    for run, n_strong in zip(runs, (0, 2), strict=True):
+        s = json.loads((run / "summary.json").read_text())
+        assert s["status"] == "complete"
+        assert [t["stage"] for t in s["taps"]] == ["compact"] * n_strong + ["gentle"] * 6
+        with h5py.File(run / "run.h5") as h5:
+            p = h5["states/000000/particles"]
+            packs.append(p["position"][()][np.argsort(p["id"][()])])
+    # one prepared pack serves both (the stage cache): the same beads at the same places
+    np.testing.assert_array_equal(packs[0], packs[1])
+
+    assert main(["analyze", str(out), "--no-figures"]) == 0
+    for run in runs:
+        s = json.loads((run / "summary.json").read_text())
+        assert all(t["sliding_fraction"] is not None for t in s["taps"] if t["index"] > 1)
+
+    # 7 kept states per member: each gets a fit.json, with or without a measured tau (a
+    # 140-bead pile may decorrelate within one tap)
+    assert main(["fit", str(out)]) == 0
+    fit = json.loads((out / "fit.json").read_text())
+    labels = [r["label"] for r in fit["members"]] + [r["label"] for r in fit["not_fitted"]]
+    assert sorted(labels) == ["taps=0", "taps=2"]
+    for r in fit["members"]:
+        member = json.loads((out / r["label"] / "fit.json").read_text())
+        assert r["phi_s"] == member["phi_s"]
+        assert r["n_rest_states"] == 7 >= aging.MIN_STATES
+    assert (out / "figures" / "fit_exponents.png").is_file()
