@@ -27,7 +27,7 @@ def _with(path: str, value) -> dict:
 
 def test_every_shipped_protocol_loads():
     names = protocol.shipped()
-    assert {"default", "tiny", "aging", "fig1-compaction"} <= set(names)
+    assert {"default", "tiny", "aging", "fig1-compaction", "fig3-aging"} <= set(names)
     for name in names:
         for _, proto in protocol.read_variants(name):
             assert proto.stages[0].kind == "prepare"
@@ -36,6 +36,10 @@ def test_every_shipped_protocol_loads():
     # the sweep shares the preparation: one prepared pack serves the four runs
     keys = {p.stage_hash(0) for _, p in protocol.read_variants("fig1-compaction")}
     assert len(keys) == 1
+    fig3 = protocol.read_variants("fig3-aging")
+    assert [lbl for lbl, _ in fig3] == ["taps=0", "taps=20", "taps=120"]
+    # Fig. 3's runs share one prepared pack, and it is the aging protocol's own
+    assert {p.stage_hash(0) for _, p in fig3} == {protocol.read("aging").stage_hash(0)}
 
 
 @pytest.mark.parametrize(("path", "value", "field", "allowed"), [
