@@ -134,21 +134,27 @@ def test_unknown_stage_lists_the_known_ones(tmp_path):
         aging.analyse(tmp_path / "run.h5", stage="nope")
 
 
-def test_cli_fit_writes_fit_json_and_figures(tmp_path):
-    import json
-
-    from taplab.workflow.cli import main
-
-    rng = np.random.default_rng(5)
-    x, M_prev, states, n_pre, c = _lattice_pack(seed=2, n=3000), 0.0, {}, 5, (8e-9) ** 2
+def _aging_member(root, n_pre, c, seed):
+    """A run directory whose probe slab ages logarithmically (tau ~ t_w, see above)."""
+    rng = np.random.default_rng(seed)
+    x, M_prev, states = _lattice_pack(seed=seed, n=3000), 0.0, {}
     for tw in [0, 1, 2, 4, 8, 16, 32, 64]:
         M = c * np.log1p(tw / 1e-3)
         x = x + rng.normal(0.0, np.sqrt((M - M_prev) / 3), x.shape)
         M_prev = M
         states[n_pre + tw] = x
-    run = tmp_path / "run"
-    run.mkdir()
-    _write_run(run / "run.h5", states, n_pre=n_pre)
+    root.mkdir(parents=True)
+    (root / "params.json").write_text("{}")
+    _write_run(root / "run.h5", states, n_pre=n_pre)
+    return root
+
+
+def test_cli_fit_writes_fit_json_and_figures(tmp_path):
+    import json
+
+    from taplab.workflow.cli import main
+
+    run = _aging_member(tmp_path / "run", n_pre=5, c=(8e-9) ** 2, seed=2)
     with h5py.File(run / "run.h5", "a") as h5:
         n = len(h5["taps/index"])
         h5["taps/sliding_fraction"] = 0.05 / (1 + np.arange(n))
@@ -203,21 +209,6 @@ def test_real_tiny_run_gentle_taps(tiny_run, capsys):
     # 4 kept states in the probing stage: the fit refuses with the count it needs.
     assert main(["fit", str(tiny_run), "--no-figures"]) == 2
     assert f">= {aging.MIN_STATES}" in capsys.readouterr().err
-
-
-def _aging_member(root, n_pre, c, seed):
-    """A run directory whose probe slab ages logarithmically (tau ~ t_w, see above)."""
-    rng = np.random.default_rng(seed)
-    x, M_prev, states = _lattice_pack(seed=seed, n=3000), 0.0, {}
-    for tw in [0, 1, 2, 4, 8, 16, 32, 64]:
-        M = c * np.log1p(tw / 1e-3)
-        x = x + rng.normal(0.0, np.sqrt((M - M_prev) / 3), x.shape)
-        M_prev = M
-        states[n_pre + tw] = x
-    root.mkdir(parents=True)
-    (root / "params.json").write_text("{}")
-    _write_run(root / "run.h5", states, n_pre=n_pre)
-    return root
 
 
 def test_sweep_members_are_ordered_by_value(tmp_path):
