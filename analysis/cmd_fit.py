@@ -122,7 +122,7 @@ def main(args: argparse.Namespace) -> int:
             "max": float(np.sqrt(res.msd.max()))},
         "decorrelation_rms_m": dws.decorrelation_rms(optics=optics),
         "n_rest_states": res.n_states,
-        "phi_s": _phi_s(taps, res.stage),
+        "phi_s": _phi_s(taps, res.stage, _initial_state(lay)),
     }
     out.update(_aging_block(res))
     hertz = None
@@ -306,8 +306,23 @@ def tau_curve(out: dict, label: str) -> dict:
             "label": label, "beta": beta.get("value"), "ln_A": beta.get("ln_A")}
 
 
-def _phi_s(taps: dict, stage: str) -> float | None:
-    """Packing fraction reached when the probing stage starts."""
+def _initial_state(lay) -> dict:
+    """The pack before the first tap (``initial`` of summary.json; empty if unknown)."""
+    from taplab.workflow import store
+
+    try:
+        initial = store.read_json(lay.summary).get("initial")
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return initial if isinstance(initial, dict) else {}
+
+
+def _phi_s(taps: dict, stage: str, initial: dict | None = None) -> float | None:
+    """Packing fraction reached when the probing stage starts.
+
+    If the probing stage is the first one (no strong taps), that is the prepared pack's,
+    ``initial`` (summary.json), when known.
+    """
     import numpy as np
 
     col = "phi_bulk" if "phi_bulk" in taps else "phi_surface" if "phi_surface" in taps else None
@@ -317,6 +332,8 @@ def _phi_s(taps: dict, stage: str) -> float | None:
     idx = np.nonzero(st)[0]
     if idx.size == 0:
         return None
+    if idx[0] == 0 and initial and initial.get(col) is not None:
+        return float(initial[col])
     i = idx[0] - 1 if idx[0] > 0 else idx[0]
     v = float(np.asarray(taps[col])[i])
     return v if np.isfinite(v) else None

@@ -109,11 +109,15 @@ def tau_vs_tw(curves: Sequence[dict], path: Path) -> Path:
         xx = np.logspace(np.log10(min(all_tw)), np.log10(max(all_tw)), 50)
         ax.plot(xx, ym * (xx / xm) ** PAPER_BETA, "k:", label=r"paper: $t_w^{1.2\pm0.2}$")
         ax.plot(xx, ym * (xx / xm), color="0.6", ls="-.", label=r"trap model: $t_w^{1}$")
+        ax.legend(fontsize=7)
+    else:
+        # an empty figure would read as a plotting failure: say why it is empty
+        ax.text(0.5, 0.5, r"no $\tau$ measured at any $t_w > 0$", ha="center",
+                va="center", transform=ax.transAxes)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("$t_w$ [gentle taps]")
     ax.set_ylabel(r"$\tau$ [taps]")
-    ax.legend(fontsize=7)
     return _save(fig, path)
 
 

@@ -74,5 +74,11 @@ def test_sweep_runs_share_the_pack_and_fit_together(tmp_path, liggghts_bin):
     for r in fit["members"]:
         member = json.loads((out / r["label"] / "fit.json").read_text())
         assert r["phi_s"] == member["phi_s"]
+        # phi_s is the pack's when the gentle taps start: the prepared pack's without strong
+        # taps, else the one after the last strong tap
+        s = json.loads((out / r["label"] / "summary.json").read_text())
+        strong = [t for t in s["taps"] if t["stage"] == "compact"]
+        expected = strong[-1]["phi_bulk"] if strong else s["initial"]["phi_bulk"]
+        assert r["phi_s"] == pytest.approx(expected, rel=1e-12)
         assert r["n_rest_states"] == 7 >= aging.MIN_STATES
     assert (out / "figures" / "fit_exponents.png").is_file()
