@@ -73,7 +73,8 @@ def fit_sweep(root: Path, members: list[Path], args: argparse.Namespace,
         print(f"  {r['label']}: phi_s = {_fmt(r['phi_s'], 4)}, "
               f"beta = {_fmt(r['beta'])} (Hertz-rescaled {_fmt(r['beta_hertz'])}), "
               f"alpha = {_fmt(r['alpha'])} ({_fmt(r['alpha_hertz'])}), "
-              f"x = {_fmt(r['dsigma_over_sigma0'])}")
+              f"x = {_fmt(r['dsigma_over_sigma0'])}, Hertz-rescaled tau at t_w = "
+              + ", ".join(f"{k}: {_fmt(v)}" for k, v in r["tau_at_tw_hertz"].items()))
     return out
 
 
@@ -91,7 +92,26 @@ def _row(member: Path, label: str, fit: dict) -> dict:
             row[f"{key}{suffix}_ci95"] = b.get("ci95")
         tab = block.get("tau", {})
         row["n_tau" + suffix] = len(tab.get("t_w", []))
+        # tau at common waiting times: the paper finds tau(t_w) "rather insensitive to phi_s"
+        row["tau_at_tw" + suffix] = {str(t): _tau_at(tab, t) for t in TW_COMPARE}
     return row
+
+
+TW_COMPARE = (10, 100)
+
+
+def _tau_at(tab: dict, tw: float) -> float | None:
+    """tau at ``tw`` by log-log interpolation of the measured tau(t_w); None outside them."""
+    import numpy as np
+
+    t = np.asarray(tab.get("t_w", []), float)
+    tau = np.asarray(tab.get("tau", []), float)
+    ok = (t > 0) & np.isfinite(tau) & (tau > 0)
+    t, tau = t[ok], tau[ok]
+    if t.size == 0 or not t.min() <= tw <= t.max():
+        return None
+    order = np.argsort(t)
+    return float(np.exp(np.interp(np.log(tw), np.log(t[order]), np.log(tau[order]))))
 
 
 def _figures(root: Path, members: list[Path], fits: list[dict], rows: list[dict]) -> list[Path]:

@@ -246,6 +246,8 @@ def test_cli_fit_of_a_sweep_fits_every_member_and_draws_them_together(tmp_path, 
         # tau ~ t_w at both amplitudes of the random walk (as in the single-run test)
         assert r["beta"] == pytest.approx(1.0, abs=0.2)
         assert r["beta_ci95"][0] < r["beta"] < r["beta_ci95"][1]
+        # tau is measured up to t_w = 8 (later ones lack lags): none at 10 or 100
+        assert r["tau_at_tw"] == {"10": None, "100": None}
     # the member too short for a fit is named with the count it needs, not dropped silently
     assert [f["label"] for f in out["not_fitted"]] == ["taps=80"]
     assert f">= {aging.MIN_STATES}" in out["not_fitted"][0]["message"]
@@ -256,3 +258,12 @@ def test_cli_fit_of_a_sweep_fits_every_member_and_draws_them_together(tmp_path, 
     assert (sweep / "taps=5" / "fit.json").is_file()
     assert main(["fit", str(sweep), "--compare", str(sweep / "taps=5")]) == 2
     assert "--compare" in capsys.readouterr().err
+
+
+def test_tau_at_a_common_waiting_time_interpolates_a_power_law_exactly():
+    from taplab.analysis.fit_sweep import _tau_at
+
+    tab = {"t_w": [0, 1, 4, 16, 64], "tau": [3.0] + [2 * t**1.2 for t in (1, 4, 16, 64)]}
+    assert _tau_at(tab, 10) == pytest.approx(2 * 10**1.2, rel=1e-12)
+    assert _tau_at(tab, 100) is None  # no extrapolation beyond the measured t_w
+    assert _tau_at({"t_w": [0], "tau": [3.0]}, 10) is None  # t_w = 0 has no place on log axes
