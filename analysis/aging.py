@@ -302,6 +302,8 @@ class AgingResult:
             "alpha_err": [r.error("alpha") for _, r in rows],
             "reduced_chi2": [r.reduced_chi2 for _, r in rows],
             "n_lags": [r.n for _, r in rows],
+            # a tau beyond the longest lag is the fit's extrapolation, not a measured decay
+            "max_lag": [int(self.lag[self.tw == tw].max()) for tw, _ in rows],
         }
 
 

@@ -92,6 +92,9 @@ def _row(member: Path, label: str, fit: dict) -> dict:
             row[f"{key}{suffix}_ci95"] = b.get("ci95")
         tab = block.get("tau", {})
         row["n_tau" + suffix] = len(tab.get("t_w", []))
+        row["n_tau_beyond_longest_lag" + suffix] = sum(
+            1 for tau, lag in zip(tab.get("tau", []), tab.get("max_lag", []), strict=False)
+            if tau > lag)
         # tau at common waiting times: the paper finds tau(t_w) "rather insensitive to phi_s"
         row["tau_at_tw" + suffix] = {str(t): _tau_at(tab, t) for t in TW_COMPARE}
     return row

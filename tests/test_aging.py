@@ -246,6 +246,10 @@ def test_cli_fit_of_a_sweep_fits_every_member_and_draws_them_together(tmp_path, 
         # tau ~ t_w at both amplitudes of the random walk (as in the single-run test)
         assert r["beta"] == pytest.approx(1.0, abs=0.2)
         assert r["beta_ci95"][0] < r["beta"] < r["beta_ci95"][1]
+        tab = json.loads((sweep / r["label"] / "fit.json").read_text())["tau"]
+        assert tab["max_lag"] == [64 - tw for tw in tab["t_w"]]  # the stage ends at t_w = 64
+        assert r["n_tau_beyond_longest_lag"] == sum(
+            tau > lag for tau, lag in zip(tab["tau"], tab["max_lag"], strict=True))
         # tau is measured up to t_w = 8 (later ones lack lags): none at 10 or 100
         assert r["tau_at_tw"] == {"10": None, "100": None}
     # the member too short for a fit is named with the count it needs, not dropped silently
