@@ -1,0 +1,102 @@
+"""The paper's Fig. 3 from the DEM: the shipped ``fig3-aging`` sweep, run, analysed and fitted.
+
+Run:  .venv/bin/python benchmarks/bench_fig3.py [--np 2] [--out benchmarks/out/fig3]
+
+About 1 h 45 min on 2 ranks here (three runs of the 1000-bead aging scene: 0, 20 and 120
+strong taps, then 200 gentle taps each). A run directory that is already complete is not
+recomputed (taplab's run directories resume), so rerunning this script on the same ``--out``
+only redoes ``analyze`` and ``fit`` and prints the table again.
+
+Prints one row per packing fraction: phi_s, the rise of phi over the gentle taps, tau at
+t_w = 10 and 100, beta and alpha with their 95 % intervals (Hertz-rescaled displacements; the
+raw ones are printed where measured), how many tau lie beyond the longest lag (extrapolated),
+the yield fraction of the first and last gentle tap, the trap model's x, and each run's wall
+time and seconds per tap. Writes benchmarks/out/fig3.json and copies the sweep's figures
+(fit_tau_tw_hertz.png, fit_exponents.png, fit_compaction.png) beside it as fig3_*.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from taplab.workflow.cli import main as taplab
+
+OUT = Path(__file__).resolve().parent / "out"
+
+
+def _ci(v, ci) -> str:
+    if v is None:
+        return "n/a"
+    return f"{v:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else f"{v:.3f}"
+
+
+def _member_row(member: dict, out: Path) -> dict:
+    run = out / member["label"]
+    summary = json.loads((run / "summary.json").read_text())
+    gentle = [t for t in summary["taps"] if t["stage"] == "gentle"]
+    F = [t["sliding_fraction"] for t in gentle if t.get("sliding_fraction") is not None]
+    n_taps = len(summary["taps"])
+    return {
+        **member,
+        "phi_bulk_end": gentle[-1]["phi_bulk"] if gentle else None,
+        "F_first": F[0] if F else None, "F_last": F[-1] if F else None,
+        "wall_time_s": summary["wall_time_s"], "n_taps": n_taps,
+        "s_per_tap": summary["wall_time_s"] / max(n_taps, 1),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--np", type=int, default=2, help="MPI ranks per run")
+    ap.add_argument("--out", type=Path, default=OUT / "fig3", help="the sweep's directory")
+    ap.add_argument("--protocol", default="fig3-aging", help="a protocol with a sweep")
+    args = ap.parse_args(argv)
+
+    t0 = time.perf_counter()
+    for cmd in (["run", args.protocol, "--np", str(args.np), "--out", str(args.out), "--quiet"],
+                ["analyze", str(args.out), "--no-figures"],
+                ["fit", str(args.out)]):
+        code = taplab(cmd)
+        if code:
+            print(f"taplab {' '.join(cmd)} failed with exit code {code}", file=sys.stderr)
+            return code
+    fit = json.loads((args.out / "fit.json").read_text())
+    rows = [_member_row(m, args.out) for m in fit["members"]]
+
+    head = ("run", "phi_s", "dphi gentle", "tau(10)", "tau(100)", "beta (Hertz)",
+            "alpha (Hertz)", "tau > lag", "F first->last", "trap x", "wall s", "s/tap")
+    print(" | ".join(head))
+    for r in rows:
+        tau = r["tau_at_tw_hertz"]
+        fmt = [r["label"], f"{r['phi_s']:.4f}",
+               f"{r['phi_bulk_end'] - r['phi_s']:+.4f}" if r["phi_bulk_end"] else "n/a",
+               *(f"{tau[k]:.0f}" if tau[k] else "n/a" for k in ("10", "100")),
+               _ci(r["beta_hertz"], r["beta_hertz_ci95"]),
+               _ci(r["alpha_hertz"], r["alpha_hertz_ci95"]),
+               f"{r['n_tau_beyond_longest_lag_hertz']}/{r['n_tau_hertz']}",
+               f"{r['F_first']:.2f}->{r['F_last']:.2f}" if r["F_first"] else "n/a",
+               _ci(r["dsigma_over_sigma0"], r["dsigma_over_sigma0_ci95"]),
+               f"{r['wall_time_s']:.0f}", f"{r['s_per_tap']:.1f}"]
+        print(" | ".join(fmt))
+        if r["beta"] is not None:
+            print(f"  raw displacements: beta {_ci(r['beta'], r['beta_ci95'])}, "
+                  f"alpha {_ci(r['alpha'], r['alpha_ci95'])}")
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / "fig3.json").write_text(json.dumps(
+        {"protocol": args.protocol, "np": args.np, "out": str(args.out), "rows": rows,
+         "this_invocation_s": time.perf_counter() - t0}, indent=1))
+    for name in ("fit_tau_tw_hertz.png", "fit_exponents.png", "fit_compaction.png"):
+        src = args.out / "figures" / name
+        if src.is_file():
+            shutil.copyfile(src, OUT / f"fig3_{name.removeprefix('fit_')}")
+    print(f"-> {OUT / 'fig3.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
