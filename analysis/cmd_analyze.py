@@ -28,7 +28,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from taplab.workflow.errors import ConfigError, DataError, InputError
+from taplab.workflow.errors import ConfigError, DataError, InputError, TaplabError
 
 HELP = "contact statistics, yield fractions and omega_y / P_rej of a run into run.h5"
 
@@ -70,9 +70,17 @@ def run(args) -> int:
     found = sweeps.members(Path(args.run))
     if not found:
         return _run_one(args)
+    failed: list[TaplabError] = []
     for member in found:
         print(f"== {member}")
-        _run_one(argparse.Namespace(**{**vars(args), "run": str(member)}))
+        try:
+            _run_one(argparse.Namespace(**{**vars(args), "run": str(member)}))
+        except TaplabError as exc:
+            # the other members are still worth analysing; the failure is raised at the end
+            print(f"  not analysed: {exc}")
+            failed.append(exc)
+    if failed:
+        raise failed[0]
     return 0
 
 

@@ -301,6 +301,7 @@ def _fmt(v) -> str:
 
 
 def tau_curve(out: dict, label: str) -> dict:
+    """One curve of the tau(t_w) figure from a fit.json block (its ``tau`` and ``beta``)."""
     beta = out.get("beta", {})
     return {"t_w": out["tau"]["t_w"], "tau": out["tau"]["tau"], "tau_err": out["tau"]["tau_err"],
             "label": label, "beta": beta.get("value"), "ln_A": beta.get("ln_A")}

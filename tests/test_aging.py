@@ -271,3 +271,14 @@ def test_tau_at_a_common_waiting_time_interpolates_a_power_law_exactly():
     assert _tau_at(tab, 10) == pytest.approx(2 * 10**1.2, rel=1e-12)
     assert _tau_at(tab, 100) is None  # no extrapolation beyond the measured t_w
     assert _tau_at({"t_w": [0], "tau": [3.0]}, 10) is None  # t_w = 0 has no place on log axes
+
+
+def test_analyze_of_a_sweep_tries_every_member_and_fails_at_the_end(tmp_path, capsys):
+    from taplab.workflow.cli import main
+
+    for name in ("taps=0", "taps=5"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "params.json").write_text("{}")  # a run that never ran
+    assert main(["analyze", str(tmp_path), "--no-figures"]) == 2
+    out = capsys.readouterr().out
+    assert out.count("not analysed") == 2 and "taps=5" in out
