@@ -151,14 +151,14 @@ def main(args: argparse.Namespace) -> int:
     out["figures"] = [str(p.relative_to(lay.root)) for p in figures]
     store.write_json_atomic(lay.root / "fit.json", out)
     _write_h5(lay.h5, res)
-    print(f"fit: alpha = {_fmt((out['alpha'] or {}).get('value'))}, "
-          f"beta = {_fmt(out['beta'].get('value'))}, "
-          f"dsigma/(mu sigma0) = {_fmt(trap.get('dsigma_over_sigma0'))} "
+    print(f"fit: alpha = {fmt((out['alpha'] or {}).get('value'))}, "
+          f"beta = {fmt(out['beta'].get('value'))}, "
+          f"dsigma/(mu sigma0) = {fmt(trap.get('dsigma_over_sigma0'))} "
           f"-> {lay.root / 'fit.json'}")
     hz = out.get("hertz_rescaled", {})
     if "alpha" in hz:
         print(f"  Hertz-rescaled (x {hz['displacement_scale']:.3g}): alpha = "
-              f"{_fmt(hz['alpha'].get('value'))}, beta = {_fmt(hz['beta'].get('value'))}")
+              f"{fmt(hz['alpha'].get('value'))}, beta = {fmt(hz['beta'].get('value'))}")
     for msg in messages:
         print(f"  note: {msg}")
     return 0
@@ -236,7 +236,7 @@ def _figures(lay, args: argparse.Namespace, res, hertz, out: dict, curve, contac
     figures = []
     lay.figures.mkdir(parents=True, exist_ok=True)
     figures.append(fit_figures.correlation_functions(res, lay.figures / "fit_g_tw.png"))
-    curves = [tau_curve(out, f"this run, $\\phi_s$ = {_fmt(out['phi_s'])}")]
+    curves = [tau_curve(out, f"this run, $\\phi_s$ = {fmt(out['phi_s'])}")]
     if hertz is not None:
         figures.append(fit_figures.correlation_functions(
             hertz, lay.figures / "fit_g_tw_hertz.png"))
@@ -247,7 +247,7 @@ def _figures(lay, args: argparse.Namespace, res, hertz, out: dict, curve, contac
         except (OSError, ValueError) as exc:
             raise InputError("--compare", str(other), f"a run with fit.json ({exc})"
                              ) from None
-        curves.append(tau_curve(o, f"{Path(other).name}, $\\phi_s$ = {_fmt(o.get('phi_s'))}"))
+        curves.append(tau_curve(o, f"{Path(other).name}, $\\phi_s$ = {fmt(o.get('phi_s'))}"))
     figures.append(fit_figures.tau_vs_tw(curves, lay.figures / "fit_tau_tw.png"))
     comp_curves = [curve] if curve else []
     for other in args.compare:
@@ -296,8 +296,9 @@ def _aging_block(res) -> dict:
     return out
 
 
-def _fmt(v) -> str:
-    return "n/a" if v is None else f"{v:.3g}"
+def fmt(v: float | None, digits: int = 3) -> str:
+    """A number for the console and figure labels (``digits`` significant), ``n/a`` if None."""
+    return "n/a" if v is None else f"{v:.{digits}g}"
 
 
 def tau_curve(out: dict, label: str) -> dict:

@@ -38,6 +38,7 @@ def fit_sweep(root: Path, members: list[Path], args: argparse.Namespace,
         What was written to ``root/fit.json``.
     """
     from taplab.analysis import sweeps
+    from taplab.analysis.cmd_fit import fmt
     from taplab.workflow import store
     from taplab.workflow.errors import InputError, TaplabError
 
@@ -68,13 +69,13 @@ def fit_sweep(root: Path, members: list[Path], args: argparse.Namespace,
         str(p.relative_to(root)) for p in _figures(root, fitted, fits, rows)]
     store.write_json_atomic(root / "fit.json", out)
     print(f"sweep fit: {len(rows)} runs, phi_s "
-          + ", ".join(_fmt(r["phi_s"], 4) for r in rows) + f" -> {root / 'fit.json'}")
+          + ", ".join(fmt(r["phi_s"], 4) for r in rows) + f" -> {root / 'fit.json'}")
     for r in rows:
-        print(f"  {r['label']}: phi_s = {_fmt(r['phi_s'], 4)}, "
-              f"beta = {_fmt(r['beta'])} (Hertz-rescaled {_fmt(r['beta_hertz'])}), "
-              f"alpha = {_fmt(r['alpha'])} ({_fmt(r['alpha_hertz'])}), "
-              f"x = {_fmt(r['dsigma_over_sigma0'])}, Hertz-rescaled tau at t_w = "
-              + ", ".join(f"{k}: {_fmt(v)}" for k, v in r["tau_at_tw_hertz"].items()))
+        print(f"  {r['label']}: phi_s = {fmt(r['phi_s'], 4)}, "
+              f"beta = {fmt(r['beta'])} (Hertz-rescaled {fmt(r['beta_hertz'])}), "
+              f"alpha = {fmt(r['alpha'])} ({fmt(r['alpha_hertz'])}), "
+              f"x = {fmt(r['dsigma_over_sigma0'])}, Hertz-rescaled tau at t_w = "
+              + ", ".join(f"{k}: {fmt(v)}" for k, v in r["tau_at_tw_hertz"].items()))
     return out
 
 
@@ -119,14 +120,14 @@ def _tau_at(tab: dict, tw: float) -> float | None:
 
 def _figures(root: Path, members: list[Path], fits: list[dict], rows: list[dict]) -> list[Path]:
     from taplab.analysis import fit_figures
-    from taplab.analysis.cmd_fit import compaction_curve_of, tau_curve
+    from taplab.analysis.cmd_fit import compaction_curve_of, fmt, tau_curve
 
     fig_dir = root / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     written = []
     for name, pick in (("fit_tau_tw.png", lambda f: f),
                        ("fit_tau_tw_hertz.png", lambda f: f.get("hertz_rescaled"))):
-        curves = [tau_curve(pick(f), f"{r['label']}, $\\phi_s$ = {_fmt(r['phi_s'], 3)}")
+        curves = [tau_curve(pick(f), f"{r['label']}, $\\phi_s$ = {fmt(r['phi_s'], 3)}")
                   for f, r in zip(fits, rows, strict=True)
                   if pick(f) and "tau" in pick(f)]
         if any(t > 0 for c in curves for t in c["t_w"]):
@@ -143,6 +144,3 @@ def _range(values: list) -> list[float] | None:
     v = [x for x in values if x is not None]
     return [min(v), max(v)] if v else None
 
-
-def _fmt(v, digits: int = 3) -> str:
-    return "n/a" if v is None else f"{v:.{digits}g}"
