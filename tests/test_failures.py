@@ -14,7 +14,7 @@ pytestmark = pytest.mark.liggghts
 
 SMALL = {"cell": {"window_x_diameters": 5.0, "window_y_diameters": 5.0,
                   "fill_height_diameters": 4.0},
-         "vibration": {"cycles": 1}, "relaxation": {"max_s": 2e-3}}
+         "vibration": {"cycles": 1, "envelope": "hann"}, "relaxation": {"max_s": 2e-3}}
 
 
 def _proto(**numerics):
@@ -68,6 +68,7 @@ def _write(tmp_path, proto) -> object:
     """A protocol file equal to ``proto`` (same hash, so it opens the same run directory)."""
     lines = ["[scene.cell]", "window_x_diameters = 5.0", "window_y_diameters = 5.0",
              "fill_height_diameters = 4.0", "[scene.vibration]", "cycles = 1",
+             'envelope = "hann"',
              "[scene.relaxation]", "max_s = 2e-3", "[[stages]]", 'kind = "prepare"',
              "[[stages]]", 'kind = "compact"', "amplitude_m = 3e-7", "taps = 2"]
     path = tmp_path / "p.toml"

@@ -43,8 +43,7 @@ def test_every_shipped_protocol_loads():
 
 
 @pytest.mark.parametrize(("path", "value", "field", "allowed"), [
-    ("stages[1].amplitude_m", 0.0, "stages[1].amplitude_m", "(0"),
-    ("stages[1].amplitude_m", -5e-8, "stages[1].amplitude_m", "(0"),
+    ("stages[1].amplitude_m", -5e-8, "stages[1].amplitude_m", "[0"),
     ("scene.vibration.frequency_hz", 0.0, "scene.vibration.frequency_hz", "(0"),
     ("scene.cell.window_x_diameters", 3.0, "scene.cell.window_x_diameters", "[4"),
     ("scene.numerics.dt_fraction", 0.6, "scene.numerics.dt_fraction", "max_stable_fraction"),
@@ -144,7 +143,8 @@ def test_a_stage_of_zero_taps_is_a_valid_no_op(tmp_path, monkeypatch):
     monkeypatch.setenv("TAPLAB_CACHE", "off")
     doc = {"scene": {"cell": {"window_x_diameters": 4.0, "window_y_diameters": 4.0,
                               "fill_height_diameters": 3.0},
-                     "vibration": {"cycles": 1}, "relaxation": {"max_s": 1e-3}},
+                     "vibration": {"cycles": 1, "envelope": "hann"},
+                     "relaxation": {"max_s": 1e-3}},
            "stages": [{"kind": "prepare"}, {"kind": "compact", "taps": 0,
                                             "amplitude_m": 3e-7},
                       {"kind": "gentle", "taps": 1}]}

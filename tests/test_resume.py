@@ -34,6 +34,7 @@ window_y_diameters = 5.0
 fill_height_diameters = 4.0
 [scene.vibration]
 cycles = 1
+envelope = "hann"  # one smooth cycle: the cheapest tap that starts and ends at rest
 [scene.relaxation]
 max_s = 2e-3
 [[stages]]

@@ -39,16 +39,18 @@ def test_run_writes_summary_h5_and_every_tap(tiny_run):
 def test_settled_pack_is_a_random_pack_carried_by_the_walls(tiny_run):
     """Loose random pack (friction 0.5): phi_bulk between random loose and random close.
 
-    The wall load must equal the buoyant weight sum(m) g': at rest the drag vanishes and the
-    beads' weight has nowhere else to go. 2% covers the residual kinetic energy and the
-    inertia of beads still settling (measured: < 0.1%).
+    The wall load must equal the buoyant weight sum(m) g' plus the overburden P Lx Ly on the
+    top layer: at rest the drag vanishes and the load has nowhere else to go. 2% covers the
+    residual kinetic energy and the inertia of beads still settling (measured: < 0.1%).
     """
     s = json.loads((tiny_run / "summary.json").read_text())
     with h5py.File(tiny_run / "run.h5") as h5:
         r = h5["states/000000/particles/radius"][()]
     proto = protocol.read("tiny")
     weight = float(np.sum(proto.scene.beads.density_kg_m3 * 4 / 3 * math.pi * r**3))
-    weight *= proto.scene.gravity
+    lx, ly = proto.scene.cell.window(proto.scene.beads)
+    assert proto.scene.lid_pressure() > 0  # the shipped protocols carry an overburden
+    weight = weight * proto.scene.gravity + proto.scene.lid_pressure() * lx * ly
     assert s["initial"]["wall_load_N"] == pytest.approx(weight, rel=0.02)
     for t in s["taps"]:
         assert t["wall_load_N"] == pytest.approx(weight, rel=0.02)
@@ -59,12 +61,14 @@ def test_settled_pack_is_a_random_pack_carried_by_the_walls(tiny_run):
 
 def test_cell_follows_the_commanded_waveform_and_returns_to_rest(tiny_run, tmp_path,
                                                                   liggghts_bin):
-    """The mesh's reference point against the Fourier series of the commanded motion.
+    """The mesh's reference point against the commanded motion, phase after phase.
 
     LIGGGHTS advances the mesh with the analytic velocity, position += v(t_n) dt, which is the
-    midpoint rule of the series: the mesh sits at z(t + dt/2) - z(dt/2) to O(dt^2). Against
-    that the error must be below 1e-3 of the amplitude (measured 3e-6); the unshifted series
-    differs by at most dt * max|v| (1% of A here), which is physically a 0.13 us lag.
+    midpoint rule of each phase's series: the mesh sits at z(t + dt/2) - z(dt/2) to O(dt^2),
+    and z(dt/2) vanishes to O(dt^3) because every phase of the enveloped drive starts at rest.
+    Against that the error must be below 1e-3 of the amplitude (measured 3e-6); the unshifted
+    motion differs by at most dt * max|v| (1% of A here), physically a 0.13 us lag. After the
+    tap the cell is at rest where it started (round-off).
     """
     proto = protocol.read("tiny")
     dt, n = proto.scene.timestep()
@@ -85,13 +89,15 @@ def test_cell_follows_the_commanded_waveform_and_returns_to_rest(tiny_run, tmp_p
     during = steps <= proto.scene.vibration.cycles * n
     vib = proto.scene.vibration
     t = steps[during] * dt
-    zc = vib.kinematics(amp, t + dt / 2)[0] - vib.kinematics(amp, np.array([dt / 2]))[0]
+    assert len(vib.phases(amp)) > 1  # the ramps of the shipped envelope are exercised
+    zc = vib.kinematics(amp, t + dt / 2)[0]
     assert np.max(np.abs(z[during] - zc)) < 1e-3 * amp
-    vmax = np.max(np.abs(vib.kinematics(amp, np.linspace(0, 1e-3, 20001))[1]))
+    tap = vib.cycles / vib.frequency_hz
+    vmax = np.max(np.abs(vib.kinematics(amp, np.linspace(0, tap, 20001))[1]))
     zs = vib.kinematics(amp, t)[0]
     assert np.max(np.abs(z[during] - zs)) <= dt * vmax * 1.01
-    # after whole periods the cell is back at rest: round-off only
-    assert abs(z[-1]) < 1e-9 * amp
+    # after the tap the cell is back at rest: round-off only
+    assert np.max(np.abs(z[~during])) < 1e-9 * amp
 
 
 def test_strong_taps_compact_a_loose_pack_more_than_gentle_ones(tmp_path, monkeypatch,
@@ -134,7 +140,7 @@ def test_overburden_on_the_top_layer_is_carried_by_the_walls(tmp_path, monkeypat
     monkeypatch.setenv("TAPLAB_CACHE", "off")
     doc = {"scene": {"cell": {"window_x_diameters": 5.0, "window_y_diameters": 5.0,
                               "fill_height_diameters": 5.0, "lid_pressure_pa": 180.0},
-                     "vibration": {"cycles": 1}, "relaxation": {"max_s": 3e-3}},
+                     "vibration": {"cycles": 2}, "relaxation": {"max_s": 3e-3}},
            "stages": [{"kind": "prepare"}, {"kind": "gentle", "taps": 1}]}
     proto = protocol.from_dict(doc)
     s = Runner(proto, tmp_path / "r", RunOptions(progress=False)).run()
@@ -179,7 +185,10 @@ def test_gentle_tap_wall_load_follows_the_cell_like_a_wet_rigid_pile(tiny_run, t
     with h5py.File(tiny_run / "run.h5") as h5:
         rad = h5["states/000000/particles/radius"][()]
     b = proto.scene.beads
+    lx, ly = proto.scene.cell.window(b)
+    # the overburden is modulated like the beads' own weight: W(t) = (B + P Lx Ly)(1 + a/g)
     buoyant = float(np.sum(b.density_kg_m3 * 4 / 3 * math.pi * rad**3)) * 9.80665 * (
         1 - proto.scene.fluid.density_kg_m3 / b.density_kg_m3)
+    buoyant += proto.scene.lid_pressure() * lx * ly
     slope = np.polyfit(r[second, 5] / 9.80665, -r[second, 3] / buoyant - 1, 1)[0]
     assert 0.9 < slope < 1.2

@@ -48,14 +48,15 @@ def test_size_classes_are_normalised_and_centred():
 
 
 def test_sine_peak_acceleration_is_a_omega_squared():
-    # notes: 0.20 g at 50 nm and 1.21 g at 300 nm for a 1 kHz sine (grid error < 1e-6)
-    v = Vibration(waveform="sine")
+    # notes: 0.20 g at 50 nm and 1.21 g at 300 nm for a 1 kHz sine (grid error < 1e-6);
+    # without an envelope (a ramp adds its own curvature, see test_drive)
+    v = Vibration(waveform="sine", envelope="none")
     assert v.gamma(50e-9) == pytest.approx(50e-9 * (2 * math.pi * 1e3) ** 2 / G0, rel=1e-6)
     assert v.gamma(300e-9) == pytest.approx(1.21, rel=5e-3)
 
 
 def test_square_wave_series_returns_to_rest_after_whole_periods():
-    v = Vibration(waveform="square", harmonics=5)
+    v = Vibration(waveform="square", harmonics=5, envelope="none")
     t = np.arange(0, 4) * 1e-3
     z, _, _ = v.kinematics(300e-9, t)
     assert np.max(np.abs(z)) < 1e-20

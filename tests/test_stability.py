@@ -28,8 +28,10 @@ FREQ = 50e3
 
 def _doc(dt_fraction: float, force: bool) -> dict:
     return {"scene": {
+        # free surface: the overburden's traction on the top layer makes the blow-up lose
+        # beads through the top before the kinetic-energy check sees it
         "cell": {"window_x_diameters": 5.0, "window_y_diameters": 5.0,
-                 "fill_height_diameters": 4.0},
+                 "fill_height_diameters": 4.0, "lid_pressure_pa": 0.0},
         "vibration": {"cycles": 20, "frequency_hz": FREQ},
         "relaxation": {"max_s": 1e-3, "check_interval_s": 2e-5},
         "numerics": {"dt_fraction": dt_fraction, "force_dt": force}},

@@ -15,10 +15,12 @@ from pathlib import Path
 from typing import Any
 
 import jinja2
-import numpy as np
 from taplab.analysis.dumps import PAIR_KEYWORDS, WALL_KEYWORDS
-from taplab.workflow.protocol import Prepare, Protocol, TapStage
+from taplab.workflow.protocol import Prepare, Protocol, TapStage, stage_modulus
 from taplab.workflow.scene import Scene
+
+#: LIGGGHTS 3.8 in SI units accepts Young's moduli up to 1 GPa unless ``hard_particles yes``.
+HARD_PARTICLES_ABOVE_PA = 1e9
 
 _PAIR_WIDTHS = {"pos": 6, "id": 3, "force": 3, "force_normal": 3, "force_tangential": 3,
                 "history": 3, "delta": 1}
@@ -111,8 +113,7 @@ def kinetic_scale(proto: Protocol, stage_index: int) -> float:
     st = proto.stages[stage_index]
     base = scene.energy_scale()
     if isinstance(st, TapStage):
-        c, w = scene.vibration.series(st.amplitude_m)
-        return max(base, 0.5 * m * float(np.sum(np.abs(c * w))) ** 2)
+        return max(base, 0.5 * m * scene.vibration.peak_speed(st.amplitude_m) ** 2)
     g = geometry(scene, proto.stages[0].insert_phi)
     return max(base, m * scene.gravity * g.insert_region[5])
 
@@ -122,7 +123,8 @@ def _common(proto: Protocol, stage_index: int, np_ranks: int, contacts: bool) ->
     b, f = scene.beads, scene.fluid
     d, _w = b.classes()
     nt = len(d) + 1
-    dt, nper = scene.timestep()
+    modulus = stage_modulus(proto, stage_index)
+    dt, nper = scene.timestep(modulus)
     n = scene.cell.count(b)
     rel = scene.relaxation
     check_steps = max(1, round(rel.check_interval_s / dt))
@@ -145,7 +147,9 @@ def _common(proto: Protocol, stage_index: int, np_ranks: int, contacts: bool) ->
         "processors": procs,
         "box": [_g(v) for v in geometry(scene, prep.insert_phi).box],
         "n_types": nt, "skin": scene.numerics.skin_diameters * b.diameter_m, "dt": dt,
-        "youngs": [_g(b.youngs_modulus_pa)] * nt, "poisson": [_g(b.poisson_ratio)] * nt,
+        "youngs": [_g(modulus)] * nt, "poisson": [_g(b.poisson_ratio)] * nt,
+        # LIGGGHTS' SI check refuses E > 1 GPa unless told the particles are hard
+        "hard_particles": modulus > HARD_PARTICLES_ABOVE_PA,
         "restitution": [_g(b.restitution)] * nt * nt, "friction": [_g(b.friction)] * nt * nt,
         "mesh_file": "cell.stl", "gravity": scene.gravity, "drag": drag0,
         "drag_scales": [(i + 1, float(di / b.diameter_m)) for i, di in enumerate(d)],
@@ -161,8 +165,7 @@ def _common(proto: Protocol, stage_index: int, np_ranks: int, contacts: bool) ->
         "pair_keywords": " ".join(PAIR_KEYWORDS), "wall_keywords": " ".join(WALL_KEYWORDS),
         "steps_per_period": nper,
         "n_particles": n, "restart_out": "end.restart",
-        "lid_force": scene.cell.lid_pressure_pa * scene.cell.window(b)[0]
-        * scene.cell.window(b)[1],
+        "lid_force": scene.lid_pressure() * scene.cell.window(b)[0] * scene.cell.window(b)[1],
         "lid_layer": scene.cell.lid_layer_diameters * b.diameter_m,
     }
 
@@ -198,7 +201,7 @@ def _condition(taps: list[int], first: int, last: int) -> str:
 
 def render_taps(proto: Protocol, stage_index: int, first_tap: int, last_tap: int,
                 restart_in: str, keep_particles: list[int], keep_contacts: list[int],
-                np_ranks: int = 1) -> str:
+                np_ranks: int = 1, first_segment: bool = True) -> str:
     """Deck of one segment of a tap stage: global taps ``first_tap..last_tap``.
 
     Parameters
@@ -215,6 +218,10 @@ def render_taps(proto: Protocol, stage_index: int, first_tap: int, last_tap: int
         Global tap numbers whose rest state is dumped.
     np_ranks
         MPI ranks the deck will run on (sets the ``processors`` grid).
+    first_segment
+        The segment starts the stage: if the stage's modulus differs from the previous
+        stage's, the pack re-settles before the first tap (a pack settled at one stiffness is
+        not at rest at another: its overlaps are (E_old / E_new)^(2/3) times too large).
     """
     st = proto.stages[stage_index]
     assert isinstance(st, TapStage)
@@ -222,22 +229,42 @@ def render_taps(proto: Protocol, stage_index: int, first_tap: int, last_tap: int
     vib = scene.vibration
     contact_cond = _condition(keep_contacts, first_tap, last_tap)
     ctx = _common(proto, stage_index, np_ranks, contacts=bool(contact_cond))
-    c, w = vib.series(st.amplitude_m)
-    series = list(zip(c.tolist(), w.tolist(), strict=True))
-    vel = "+".join(f"{_g(ck * wk)}*cos({_g(wk)}*v_tt)" for ck, wk in series)
-    acc = "-(" + "+".join(f"{_g(ck * wk * wk)}*sin({_g(wk)}*v_tt)" for ck, wk in series) + ")"
     comoving = scene.fluid.kind == "water" and scene.fluid.comoving
+    phases = [_phase_context(ph) for ph in vib.phases(st.amplitude_m)]
+    dt = ctx["dt"]
     ctx.update({
         "restart_in": restart_in, "stage_kind": st.kind, "first_tap": first_tap,
         "last_tap": last_tap, "amplitude": st.amplitude_m, "cycles": vib.cycles,
-        "waveform": vib.waveform, "frequency": vib.frequency_hz,
-        "harmonics": len(series), "gamma": vib.gamma(st.amplitude_m), "series": series,
-        "comoving": comoving, "accel_expr": acc, "vel_expr": vel,
+        "waveform": vib.waveform, "frequency": vib.frequency_hz, "envelope": vib.envelope,
+        "gamma": vib.gamma(st.amplitude_m), "phases": phases,
+        "comoving": comoving and any(not p["still"] for p in phases),
         "density_ratio": scene.fluid.density_ratio(scene.beads),
         "particle_cond": _condition(keep_particles, first_tap, last_tap),
         "contact_cond": contact_cond,
+        "resettle": first_segment and stage_modulus(proto, stage_index) != stage_modulus(
+            proto, stage_index - 1),
+        "resettle_checks": max(1, math.ceil(st.settle_max_s / (ctx["check_steps"] * dt))),
     })
     return environment().get_template("taps.in.j2").render(**ctx)
+
+
+def _phase_context(ph) -> dict[str, Any]:
+    """Template values of one drive phase: the viblin terms and the comoving-fluid terms."""
+    series = list(zip(ph.amplitudes.tolist(), ph.omegas.tolist(), strict=True))
+    vel = _sum([(ck * wk, f"cos({_g(wk)}*v_tt)") for ck, wk in series])
+    acc = _sum([(-ck * wk * wk, f"sin({_g(wk)}*v_tt)") for ck, wk in series])
+    return {"cycles": ph.cycles, "series": series, "still": ph.still, "vel_expr": vel,
+            "accel_expr": acc}
+
+
+def _sum(terms: list[tuple[float, str]]) -> str:
+    """``c1*f1-c2*f2+...`` with the signs written out (no ``+-``), or ``0``."""
+    out = ""
+    for c, f in terms:
+        sign = "-" if c < 0 else ("+" if out else "")
+        out += f"{sign}{_g(abs(c))}*{f}"
+    return out or "0"
+
 
 
 def relpath(target: Path, start: Path) -> str:

@@ -11,7 +11,7 @@ from taplab.workflow.scene import Beads, Cell, Fluid, Numerics, Relaxation, Vibr
 SECTIONS = (("scene.beads", Beads), ("scene.fluid", Fluid), ("scene.cell", Cell),
             ("scene.vibration", Vibration), ("scene.relaxation", Relaxation),
             ("scene.numerics", Numerics), ("[[stages]] kind = prepare", Prepare),
-            ("[[stages]] kind = compact / gentle / reset", TapStage))
+            ("[[stages]] kind = compact / gentle / reset / null", TapStage))
 
 
 def markdown() -> str:

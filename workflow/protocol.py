@@ -6,6 +6,8 @@ Stages (``kind``):
 ``compact``  strong taps until the packing fraction reaches ``target_phi`` (or ``max_taps``)
 ``gentle``   ``taps`` gentle taps with an observation schedule
 ``reset``    ``taps`` strong taps
+``null``     ``taps`` null taps: the same duration and relaxation with the cell at rest (the
+             control a tap's effect is measured against; ``amplitude_m`` is 0)
 
 Each stage starts from the state the previous one left. A protocol's identity is the SHA-256 of
 its canonical JSON inputs (name and description excluded), so that a run directory is keyed by
@@ -53,13 +55,17 @@ class Prepare:
         return None
 
 
+TAP_KINDS = ("compact", "gentle", "reset", "null")
+
+
 @dataclass(frozen=True)
 class TapStage:
     """A sequence of taps of one amplitude (compact, gentle or reset)."""
 
-    kind: str = spec("gentle", choices=("compact", "gentle", "reset"))
-    amplitude_m: float = spec(50e-9, "m", lo=0.0, lo_open=True, hi=1e-3,
-                              doc="cell displacement amplitude (half peak-to-peak)",
+    kind: str = spec("gentle", choices=TAP_KINDS)
+    amplitude_m: float = spec(50e-9, "m", lo=0.0, hi=1e-3,
+                              doc="cell displacement amplitude (half peak-to-peak) at full "
+                              "envelope; 0 for a null tap",
                               source="paper: 50 nm gentle, 300 nm strong")
     taps: int = spec(10, lo=0, hi=10_000_000, doc="number of taps (for compact: the cap)")
     target_phi: float | None = spec(None, lo=0.3, hi=0.76, doc="compact only: stop once "
@@ -70,11 +76,20 @@ class TapStage:
     restart_every: int = spec(25, lo=1, hi=10_000_000, doc="taps per LIGGGHTS process: a "
                               "restart file is written after each, and a resumed run restarts "
                               "from the last one")
+    youngs_modulus_pa: float | None = spec(None, "Pa", lo=5e6, hi=1e12, doc="this stage's "
+                                           "Young's modulus, if not the scene's (e.g. gentle "
+                                           "taps at real glass stiffness after a soft "
+                                           "compaction); the pack re-settles at it first")
+    settle_max_s: float = spec(0.02, "s", lo=0.0, lo_open=True, hi=10.0, doc="cap on the "
+                               "re-settling when the modulus changes at this stage")
 
     def validate(self, path: str, source: str | None) -> None:
         if self.target_phi is not None and self.kind != "compact":
             raise InputError(f"{path}.target_phi", self.target_phi,
                              "only for kind = 'compact'", source)
+        if self.kind == "null" and self.amplitude_m != 0.0:
+            raise InputError(f"{path}.amplitude_m", self.amplitude_m,
+                             "0 for kind = 'null' (a null tap does not move the cell)", source)
         for name in ("keep_particles", "keep_contacts"):
             schedule.parse(getattr(self, name), max(self.taps, 1), f"{path}.{name}", source)
 
@@ -85,6 +100,13 @@ class TapStage:
 
 
 Stage = Prepare | TapStage
+
+
+def stage_modulus(proto: Protocol, index: int) -> float:
+    """Young's modulus (Pa) the beads have during stage ``index``."""
+    st = proto.stages[index]
+    own = getattr(st, "youngs_modulus_pa", None)
+    return proto.scene.beads.youngs_modulus_pa if own is None else own
 
 
 @dataclass(frozen=True)
@@ -106,7 +128,8 @@ class Protocol:
         for i, st in enumerate(self.stages[1:], start=1):
             if isinstance(st, Prepare):
                 raise InputError(f"stages[{i}].kind", "prepare",
-                                 "'compact', 'gentle' or 'reset' after the first stage", source)
+                                 "'compact', 'gentle', 'reset' or 'null' after the first "
+                                 "stage", source)
             # the walls must stay inside the box, whose margin below the floor is d/2;
             # the square wave overshoots its amplitude by the Gibbs ripple (< 18%)
             if st.amplitude_m > 0.25 * d:
@@ -144,9 +167,14 @@ class Protocol:
         for st in self.stages:
             d = to_dict(st)
             if isinstance(st, TapStage):
-                d["gamma"] = self.scene.vibration.gamma(st.amplitude_m)
-                d["peak_acceleration_m_s2"] = self.scene.vibration.peak_acceleration(
-                    st.amplitude_m)
+                vib = self.scene.vibration
+                d["gamma"] = vib.gamma(st.amplitude_m)
+                d["peak_acceleration_m_s2"] = vib.peak_acceleration(st.amplitude_m)
+                d["peak_speed_m_s"] = vib.peak_speed(st.amplitude_m)
+                e = stage_modulus(self, len(stages))
+                dt, n = self.scene.timestep(e)
+                d["youngs_modulus_used_pa"] = e
+                d["timestep_s"], d["steps_per_period"] = dt, n
             stages.append(d)
         return {"name": self.name, "description": self.description, "scene": scene,
                 "stages": stages, "run_hash": self.run_hash()}
@@ -168,10 +196,12 @@ def _load_stage(i: int, data: Any, source: str | None) -> Stage:
     kind = data.get("kind")
     if kind == "prepare":
         return load(Prepare, data, path, source)
-    if kind in ("compact", "gentle", "reset"):
+    if kind == "null" and "amplitude_m" not in data:
+        data = {**data, "amplitude_m": 0.0}
+    if kind in TAP_KINDS:
         return load(TapStage, data, path, source)
-    raise InputError(f"{path}.kind", kind, "one of 'prepare', 'compact', 'gentle', 'reset'",
-                     source)
+    raise InputError(f"{path}.kind", kind, "one of 'prepare', "
+                     + ", ".join(f"'{k}'" for k in TAP_KINDS), source)
 
 
 def _set_path(doc: dict[str, Any], path: str, value: Any, source: str | None) -> None:

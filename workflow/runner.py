@@ -28,7 +28,7 @@ from taplab.analysis.packing import Window
 from taplab.workflow import deck, diskspace, ingest, layout, liggghts, stagecache, store
 from taplab.workflow.errors import DataError
 from taplab.workflow.mesh import write_cell
-from taplab.workflow.protocol import Prepare, Protocol, TapStage
+from taplab.workflow.protocol import Prepare, Protocol, TapStage, stage_modulus
 from taplab.workflow.rundir import RunDir
 
 RECORD = "record.json"
@@ -197,9 +197,9 @@ class Runner:
             kc = sorted({t for t in kept_c if ga <= t <= gb}
                         | ({gb} if (b == st.taps or targeted) else set()))
             rel = deck.relpath(restart, seg)
-            rec = self._segment(seg, lambda i=i, ga=ga, gb=gb, rel=rel, kp=kp, kc=kc:
+            rec = self._segment(seg, lambda i=i, ga=ga, gb=gb, rel=rel, kp=kp, kc=kc, j=j:
                                 deck.render_taps(self.proto, i, ga, gb, rel, kp, kc,
-                                                 self.launcher.np),
+                                                 self.launcher.np, first_segment=j == 0),
                                 i, st.kind, st, progress)
             if rec is None:
                 return None
@@ -238,7 +238,8 @@ class Runner:
                                    on_mark=lambda _line: progress.tap(1) if stage else None,
                                    stage=f"{stage_index:02d}-{kind}", tap=first_tap)
         t1 = time.perf_counter()
-        facts = ingest.ingest_segment(seg, self.window, kind, self.dt,
+        dt = self.proto.scene.timestep(stage_modulus(self.proto, stage_index))[0]
+        facts = ingest.ingest_segment(seg, self.window, kind, dt,
                                       keep_dumps=self.options.keep_dumps)
         t2 = time.perf_counter()
         taps = [self._tap_record(liggghts.parse_tap_mark(m), kind, stage_index, stage, facts)

@@ -8,10 +8,12 @@ computed here once and written next to the inputs in ``params.json``.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from taplab.workflow import drive, overburden
 from taplab.workflow.errors import InputError
 from taplab.workflow.fields import spec
 
@@ -29,8 +31,9 @@ class Beads:
     size_classes: int = spec(5, lo=1, hi=9, doc="discrete size classes approximating the "
                              "Gaussian size distribution (LIGGGHTS templates are monodisperse)")
     density_kg_m3: float = spec(2500.0, "kg/m^3", lo=100.0, hi=20000.0, source="soda-lime glass")
-    youngs_modulus_pa: float = spec(1e7, "Pa", lo=5e6, hi=1e9, doc="scaled (simulated) Young's "
-                                    "modulus; LIGGGHTS accepts 5e6..1e9 Pa in SI",
+    youngs_modulus_pa: float = spec(1e7, "Pa", lo=5e6, hi=1e12, doc="scaled (simulated) "
+                                    "Young's modulus; above 1e9 Pa (LIGGGHTS' SI check) the "
+                                    "decks set hard_particles yes",
                                     source="benchmarks/bench_dem_knobs.py cost-error map")
     youngs_modulus_real_pa: float = spec(63e9, "Pa", lo=1e9, hi=1e12,
                                          doc="real glass modulus, for reference and scaling",
@@ -135,11 +138,22 @@ class Cell:
                            "count is derived from the fill height (a loose pack)")
     n_particles: int = spec(0, lo=0, hi=100_000_000,
                             doc="bead count; 0 derives it from fill height and fill_phi")
-    lid_pressure_pa: float = spec(0.0, "Pa", lo=0.0, hi=1e4, doc="overburden of the pile "
-                                  "above the window, carried by the beads of its top layer "
-                                  "(top lid_layer_diameters) as a shared downward force; 0 = "
-                                  "free surface. The wet pile above the probe depth weighs "
-                                  "~180 Pa before wall friction")
+    overburden: str = spec("janssen", choices=overburden.MODELS, doc="how the pile above "
+                           "the window loads it at probe_depth_m, when lid_pressure_pa is not "
+                           "given: 'janssen' (the cell's walls carry part of the weight), "
+                           "'hydrostatic' (they carry none) or 'none' (a free surface)",
+                           source="benchmarks/bench_janssen.py: the walls' share of the "
+                           "weight in a DEM column; docs/simulation.md")
+    overburden_phi: float = spec(0.6, lo=0.3, hi=0.74, doc="packing fraction of the pile "
+                                 "above the window", source="paper: phi_s 0.58-0.64")
+    janssen_k: float = spec(0.5, lo=0.0, hi=2.0, doc="Janssen's ratio K of horizontal to "
+                            "vertical stress", source="0.4-0.6 for glass beads")
+    lid_pressure_pa: float | None = spec(None, "Pa", lo=0.0, hi=1e4, doc="overburden of the "
+                                         "pile above the window, carried by the beads of its "
+                                         "top layer (top lid_layer_diameters) as a shared "
+                                         "downward force; 0 = free surface; unset: from "
+                                         "'overburden' (janssen ~30 Pa, hydrostatic ~177 Pa "
+                                         "at 2 cm)")
     lid_layer_diameters: float = spec(1.5, lo=0.5, hi=10.0, doc="thickness of the top layer "
                                       "that carries the overburden")
 
@@ -179,51 +193,82 @@ class Cell:
 
 @dataclass(frozen=True)
 class Vibration:
-    """One tap: a train of vibration cycles of the whole cell along z."""
+    """One tap: a train of vibration cycles of the whole cell along z, under an envelope.
+
+    The motion of one tap is described in :mod:`taplab.workflow.drive`: the carrier (a square
+    wave's first odd harmonics, or a sine) times a smooth envelope, so that the cell starts
+    and ends each tap at rest, without the velocity jumps of a series switched on and off.
+    """
 
     waveform: str = spec("square", choices=("square", "sine"),
                          source="paper: square wave from a piezo")
     frequency_hz: float = spec(1000.0, "Hz", lo=0.0, lo_open=True, hi=1e6,
                                source="paper: 1 kHz")
-    cycles: int = spec(3, lo=1, hi=100_000, doc="cycles per tap (paper: 100, i.e. 100 ms)",
+    cycles: int = spec(4, lo=1, hi=100_000, doc="cycles per tap (paper: 100, i.e. 100 ms)",
                        source="scaled; benchmarks/bench_dem_knobs.py")
     harmonics: int = spec(1, lo=1, hi=30, doc="odd harmonics kept in the square wave (its "
                           "peak acceleration is set by them: the piezo's bandwidth). 1 keeps "
                           "the fundamental, 4A/pi: Gamma = 0.26 at 50 nm, 1.54 at 300 nm",
                           source="measured: with 3 or 5 harmonics (Gamma 2.0 / 5.6 at 50 nm) "
                           "the 50 nm taps compact the pack and slide ~all contacts, unlike "
-                          "the paper's gentle taps; see README")
+                          "the paper's gentle taps; see docs/simulation.md")
+    envelope: str = spec("ramps", choices=drive.ENVELOPES, doc="envelope of the train: "
+                         "'ramps' (raised-cosine ramps of ramp_cycles at both ends), 'hann' "
+                         "(sin^2 over the whole tap) or 'none' (switched on and off at full "
+                         "speed: two velocity jumps per tap, kept as a control)",
+                         source="a piezo's square wave leaves the cell at rest between "
+                         "edges: a tap starts and ends at rest")
+    ramp_cycles: int = spec(1, lo=1, hi=10_000, doc="length of each ramp of the 'ramps' "
+                            "envelope, in cycles (cycles >= 2 ramp_cycles)")
 
     def validate(self, path: str, source: str | None) -> None:
-        return None
+        if self.envelope == "ramps" and self.cycles < 2 * self.ramp_cycles:
+            raise InputError(f"{path}.cycles", self.cycles,
+                             f">= 2 ramp_cycles = {2 * self.ramp_cycles} with envelope "
+                             "'ramps' (a rising and a falling ramp)", source)
+        terms = 1 if self.waveform == "sine" else self.harmonics
+        if self.envelope != "none" and 3 * terms > drive.MAX_TERMS:
+            raise InputError(f"{path}.harmonics", self.harmonics,
+                             f"<= {drive.MAX_TERMS // 3} with an envelope (each harmonic "
+                             f"becomes 3 sines; LIGGGHTS' viblin takes {drive.MAX_TERMS})",
+                             source)
 
-    def series(self, amplitude_m: float) -> tuple[np.ndarray, np.ndarray]:
-        """Amplitudes (m) and angular frequencies (rad/s) of the sine series of the wall motion.
+    def phases(self, amplitude_m: float) -> list[drive.Phase]:
+        """The sine-series phases of one tap (:func:`taplab.workflow.drive.phases`)."""
+        return _phases(self, float(amplitude_m))
 
-        z(t) = sum_k C_k sin(w_k t): a square wave of half peak-to-peak ``amplitude_m`` from the
-        odd harmonics 1, 3, ..., 2n - 1 (C_k = 4 A / (pi k)), or a pure sine.
-        """
-        w0 = 2.0 * math.pi * self.frequency_hz
-        if self.waveform == "sine":
-            return np.array([amplitude_m]), np.array([w0])
-        k = np.arange(1, 2 * self.harmonics, 2, dtype=float)
-        return 4.0 * amplitude_m / (math.pi * k), w0 * k
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.frequency_hz
 
     def kinematics(self, amplitude_m: float, t: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Commanded displacement, velocity and acceleration of the cell at times ``t``."""
-        c, w = self.series(amplitude_m)
-        ph = np.outer(np.asarray(t, float), w)
-        return (np.sin(ph) @ c, np.cos(ph) @ (c * w), -np.sin(ph) @ (c * w**2))
+        """Commanded displacement, velocity and acceleration at times ``t`` since the tap
+        began (zero outside the tap)."""
+        return drive.tap_kinematics(self.phases(amplitude_m), self.frequency_hz, t)
 
     def peak_acceleration(self, amplitude_m: float) -> float:
-        """Peak |acceleration| of the commanded motion (m/s^2), on a fine grid of one period."""
-        t = np.linspace(0.0, 1.0 / self.frequency_hz, 4096 * max(1, self.harmonics),
-                        endpoint=False)
-        return float(np.max(np.abs(self.kinematics(amplitude_m, t)[2])))
+        """Peak |acceleration| of the commanded motion over the whole tap (m/s^2)."""
+        return _peak_acceleration(self, float(amplitude_m))
+
+    def peak_speed(self, amplitude_m: float) -> float:
+        """Peak |velocity| of the commanded motion over the whole tap (m/s)."""
+        return drive.peak_speed(self.phases(amplitude_m), self.frequency_hz, self.harmonics)
 
     def gamma(self, amplitude_m: float) -> float:
-        """Reduced peak acceleration Gamma = a_max / g."""
+        """Reduced peak acceleration Gamma = a_max / g over the whole tap."""
         return self.peak_acceleration(amplitude_m) / G0
+
+
+@functools.lru_cache(maxsize=256)
+def _phases(vib: Vibration, amplitude_m: float) -> list[drive.Phase]:
+    return drive.phases(vib.waveform, vib.harmonics, vib.frequency_hz, vib.cycles,
+                        vib.envelope, vib.ramp_cycles, amplitude_m)
+
+
+@functools.lru_cache(maxsize=256)
+def _peak_acceleration(vib: Vibration, amplitude_m: float) -> float:
+    # cached: every tap record of a run carries its Gamma
+    return drive.peak_acceleration(vib.phases(amplitude_m), vib.frequency_hz, vib.harmonics)
 
 
 @dataclass(frozen=True)
@@ -287,19 +332,40 @@ class Scene:
     numerics: Numerics = field(default_factory=Numerics)
 
     def validate(self, path: str, source: str | None) -> None:
-        return None
+        p = self.lid_pressure()
+        if p > 1e4:
+            raise InputError(f"{path}.cell.probe_depth_m", self.cell.probe_depth_m,
+                             f"a depth whose overburden is <= 1e4 Pa (here {p:.4g} Pa)", source)
 
     # -- derived numbers shared by the deck and the report -------------------------------
     @property
     def gravity(self) -> float:
         return self.fluid.reduced_gravity(self.beads)
 
-    def timestep(self) -> tuple[float, int]:
-        """(dt, steps per vibration period): dt <= dt_fraction t_R, a period whole steps."""
-        target = self.numerics.dt_fraction * self.beads.rayleigh_time_s()
+    def timestep(self, youngs_modulus_pa: float | None = None) -> tuple[float, int]:
+        """(dt, steps per vibration period): dt <= dt_fraction t_R, a period whole steps.
+
+        ``youngs_modulus_pa`` is a stage's own modulus, when it differs from the scene's.
+        """
+        target = self.numerics.dt_fraction * self.beads.rayleigh_time_s(youngs_modulus_pa)
         period = 1.0 / self.vibration.frequency_hz
         n = max(1, math.ceil(period / target - 1e-9))
         return period / n, n
+
+    def lid_pressure(self) -> float:
+        """The overburden on the window's top layer (Pa): given, or from the pile above.
+
+        Janssen's law uses the real cell's cross-section and the beads' friction as the
+        bead-wall friction (see :mod:`taplab.workflow.overburden`).
+        """
+        c = self.cell
+        if c.lid_pressure_pa is not None:
+            return c.lid_pressure_pa
+        rho = self.beads.density_kg_m3 - (0.0 if self.fluid.kind == "dry"
+                                          else self.fluid.density_kg_m3)
+        return overburden.pressure(c.overburden, c.probe_depth_m, c.overburden_phi, rho, G0,
+                                   c.real_width_m, c.real_thickness_m, self.beads.friction,
+                                   c.janssen_k)
 
     def energy_scale(self) -> float:
         """m g' d of a mean bead (J): the unit of the quiet and blow-up thresholds."""
@@ -318,5 +384,6 @@ class Scene:
             "steps_per_period": n,
             "dt_over_rayleigh": dt / b.rayleigh_time_s(),
             "energy_scale_j": self.energy_scale(),
+            "lid_pressure_pa": self.lid_pressure(),
             "cell": self.cell.derived_for(b),
         }
