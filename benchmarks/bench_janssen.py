@@ -75,6 +75,7 @@ def main() -> None:
     import h5py
     from taplab.workflow import overburden, protocol
     from taplab.workflow.runner import Runner, RunOptions
+    from taplab.workflow.scene import Scene
 
     doc = {"name": "janssen-column",
            "scene": {"cell": {"window_x_diameters": args.width,
@@ -113,8 +114,7 @@ def main() -> None:
             c = scene.cell
             rho = scene.beads.density_kg_m3 - scene.fluid.density_kg_m3
             p_real = overburden.pressure("janssen", c.probe_depth_m, c.overburden_phi, rho,
-                                         9.80665, c.real_width_m, c.real_thickness_m,
-                                         mu_k, 1.0)
+                                         9.80665, c.real_width_m, c.real_thickness_m, mu_k)
             rows.append({"state": label, "tap": tap, "weight_N": weight, **split,
                          "floor_share": share, "sides_share": split["sides_N"] / total,
                          "height_m": height, "height_d": height / d,
@@ -129,13 +129,14 @@ def main() -> None:
     hydro = overburden.pressure("hydrostatic", scene.cell.probe_depth_m,
                                 scene.cell.overburden_phi,
                                 scene.beads.density_kg_m3 - scene.fluid.density_kg_m3, 9.80665,
-                                0.01, 0.002, 0.0, 0.0)
+                                0.01, 0.002, 0.0)
+    shipped = Scene()  # the column runs with a free surface; the default scene has the lid
     result = {"n_particles": s["n_particles"], "thickness_d": args.thickness,
               "width_d": args.width, "fill_height_d": args.height, "taps": args.taps,
               "friction": scene.beads.friction, "hydraulic_diameter_m": d_h,
               "hydrostatic_at_probe_pa": hydro,
-              "shipped_janssen_at_probe_pa": scene.lid_pressure(),
-              "shipped_mu_w_K": scene.beads.friction * scene.cell.janssen_k,
+              "shipped_janssen_at_probe_pa": shipped.lid_pressure(),
+              "shipped_mu_w_K": shipped.cell.janssen_mu_k,
               "liggghts_time_s": s["liggghts_time_s"], "rows": rows}
     OUT.mkdir(exist_ok=True)
     (OUT / "janssen.json").write_text(json.dumps(result, indent=2))

@@ -9,13 +9,16 @@ its top layer. Two estimates of that pressure at depth z below the surface:
 ``janssen``      the walls carry part of the weight through friction (Janssen 1895):
                  p(z) = phi rho' g lambda (1 - exp(-z / lambda)),
                  lambda = D_h / (4 mu_w K), D_h = 4 A / P the hydraulic diameter of the
-                 cross-section (3.33 mm for 10 x 2 mm), mu_w the bead-wall friction, K the
-                 ratio of horizontal to vertical stress. For mu_w = 0.5, K = 0.5 the
-                 screening length is 3.3 mm and p saturates at ~30 Pa, reached well above
-                 the probe depth.
+                 cross-section (3.33 mm for 10 x 2 mm), mu_w the mobilised bead-wall
+                 friction, K the ratio of horizontal to vertical stress.
 
 Which one holds for a tapped, water-saturated column is measured in
-``benchmarks/bench_janssen.py`` (the side walls' share of the weight in a DEM column).
+``benchmarks/bench_janssen.py``: in a DEM column of the shipped beads and walls the side
+walls carry 30-36 % of the weight, i.e. mu_w K = 0.06-0.08 (after preparation 0.077, after
+strong and gentle taps 0.060), far below the fully mobilised textbook value (mu_w = 0.5,
+K = 0.5: 0.25, which would give ~30 Pa). With mu_w K = 0.06 the screening length of the real
+cell is 14 mm and the probe, 2 cm down, carries ~94 Pa: between the fully screened and the
+hydrostatic (177 Pa) estimates.
 """
 
 from __future__ import annotations
@@ -30,17 +33,15 @@ def hydraulic_diameter(width_m: float, thickness_m: float) -> float:
     return 2.0 * width_m * thickness_m / (width_m + thickness_m)
 
 
-def screening_length(width_m: float, thickness_m: float, wall_friction: float,
-                     janssen_k: float) -> float:
+def screening_length(width_m: float, thickness_m: float, mu_k: float) -> float:
     """Janssen's lambda = D_h / (4 mu_w K) (m); infinite without wall friction."""
-    if wall_friction * janssen_k <= 0.0:
+    if mu_k <= 0.0:
         return math.inf
-    return hydraulic_diameter(width_m, thickness_m) / (4.0 * wall_friction * janssen_k)
+    return hydraulic_diameter(width_m, thickness_m) / (4.0 * mu_k)
 
 
 def pressure(model: str, depth_m: float, phi: float, buoyant_density_kg_m3: float,
-             gravity_m_s2: float, width_m: float, thickness_m: float, wall_friction: float,
-             janssen_k: float) -> float:
+             gravity_m_s2: float, width_m: float, thickness_m: float, mu_k: float) -> float:
     """Vertical stress (Pa) at ``depth_m`` below the surface of a pile.
 
     Parameters
@@ -57,8 +58,8 @@ def pressure(model: str, depth_m: float, phi: float, buoyant_density_kg_m3: floa
         Standard gravity g (the buoyancy is in the density).
     width_m, thickness_m
         The real cell's cross-section.
-    wall_friction, janssen_k
-        mu_w and K of Janssen's law.
+    mu_k
+        mu_w K of Janssen's law: the mobilised wall friction times the stress ratio.
     """
     if model == "none" or depth_m <= 0.0:
         return 0.0
@@ -67,7 +68,7 @@ def pressure(model: str, depth_m: float, phi: float, buoyant_density_kg_m3: floa
         return weight * depth_m
     if model != "janssen":
         raise ValueError(f"unknown overburden model {model!r}")
-    lam = screening_length(width_m, thickness_m, wall_friction, janssen_k)
+    lam = screening_length(width_m, thickness_m, mu_k)
     if math.isinf(lam):
         return weight * depth_m
     return weight * lam * -math.expm1(-depth_m / lam)

@@ -146,13 +146,16 @@ class Cell:
                            "weight in a DEM column; docs/simulation.md")
     overburden_phi: float = spec(0.6, lo=0.3, hi=0.74, doc="packing fraction of the pile "
                                  "above the window", source="paper: phi_s 0.58-0.64")
-    janssen_k: float = spec(0.5, lo=0.0, hi=2.0, doc="Janssen's ratio K of horizontal to "
-                            "vertical stress", source="0.4-0.6 for glass beads")
+    janssen_mu_k: float = spec(0.06, lo=0.0, hi=2.0, doc="mu_w K of Janssen's law: the "
+                               "mobilised bead-wall friction times the ratio of horizontal to "
+                               "vertical stress", source="benchmarks/bench_janssen.py: a DEM "
+                               "column of these beads and walls, 0.077 prepared, 0.060 after "
+                               "taps (fully mobilised mu_w = 0.5, K = 0.5 would be 0.25)")
     lid_pressure_pa: float | None = spec(None, "Pa", lo=0.0, hi=1e4, doc="overburden of the "
                                          "pile above the window, carried by the beads of its "
                                          "top layer (top lid_layer_diameters) as a shared "
                                          "downward force; 0 = free surface; unset: from "
-                                         "'overburden' (janssen ~30 Pa, hydrostatic ~177 Pa "
+                                         "'overburden' (janssen ~94 Pa, hydrostatic ~177 Pa "
                                          "at 2 cm)")
     lid_layer_diameters: float = spec(1.5, lo=0.5, hi=10.0, doc="thickness of the top layer "
                                       "that carries the overburden")
@@ -355,8 +358,8 @@ class Scene:
     def lid_pressure(self) -> float:
         """The overburden on the window's top layer (Pa): given, or from the pile above.
 
-        Janssen's law uses the real cell's cross-section and the beads' friction as the
-        bead-wall friction (see :mod:`taplab.workflow.overburden`).
+        Janssen's law uses the real cell's cross-section and the measured mu_w K (see
+        :mod:`taplab.workflow.overburden`).
         """
         c = self.cell
         if c.lid_pressure_pa is not None:
@@ -364,8 +367,7 @@ class Scene:
         rho = self.beads.density_kg_m3 - (0.0 if self.fluid.kind == "dry"
                                           else self.fluid.density_kg_m3)
         return overburden.pressure(c.overburden, c.probe_depth_m, c.overburden_phi, rho, G0,
-                                   c.real_width_m, c.real_thickness_m, self.beads.friction,
-                                   c.janssen_k)
+                                   c.real_width_m, c.real_thickness_m, c.janssen_mu_k)
 
     def energy_scale(self) -> float:
         """m g' d of a mean bead (J): the unit of the quiet and blow-up thresholds."""
