@@ -11,13 +11,23 @@ def register(sub: argparse._SubParsersAction) -> None:
         "run", help="run a tapping protocol with LIGGGHTS (resumes an interrupted run)",
         description="Run every stage of PROTOCOL in OUT. A finished stage or segment is never "
         "recomputed; an interrupted run resumes from its last restart file. OUT defaults to "
-        "runs/NAME-HASH, keyed by the hash of the protocol's parameters.")
+        "runs/NAME-HASH, keyed by the hash of the protocol's parameters. With --replicas N, "
+        "N independent packs (preparation seeds derived from the protocol's) run into "
+        "OUT/replica=1 ... OUT/replica=N, --jobs at a time.")
     p.add_argument("protocol", help="protocol file (.toml) or the name of a shipped protocol "
                    "(see 'taplab protocols')")
     p.add_argument("--out", type=Path, default=None, help="run directory (default: "
                    "runs/NAME-HASH)")
-    p.add_argument("--np", type=int, default=1, help="MPI ranks for LIGGGHTS (mpirun -np N); "
-                   "default 1")
+    p.add_argument("--np", type=int, default=1, help="MPI ranks for each LIGGGHTS process "
+                   "(mpirun -np N); default 1")
+    p.add_argument("--replicas", type=int, default=1, help="independent packs of the protocol "
+                   "(default 1: one run, no replica directories)")
+    p.add_argument("--jobs", type=int, default=None, help="replicas run at a time (default: "
+                   "as many as the cores hold at --np ranks each)")
+    p.add_argument("--force-jobs", action="store_true", help="allow --jobs x --np above the "
+                   "number of cores")
+    p.add_argument("--replica", type=int, default=None, metavar="K",
+                   help="run only replica K of the set (one task of a cluster job array)")
     p.add_argument("--liggghts", default=None, help="LIGGGHTS binary (default: $TAPLAB_LIGGGHTS "
                    "or 'liggghts' on PATH)")
     p.add_argument("--keep-dumps", action="store_true", help="keep the raw LIGGGHTS text dumps "
@@ -35,23 +45,51 @@ def default_out(name: str, hashes: list[str]) -> Path:
 
 def main(args: argparse.Namespace) -> int:
     import json
+    import os
     import sys
 
-    from taplab.workflow import protocol
+    from taplab.workflow import protocol, replicas
     from taplab.workflow.errors import InputError
     from taplab.workflow.runner import Runner, RunOptions
 
     # argparse hands '--np=--' through as [] without calling type=int
-    if not isinstance(args.np, int) or args.np < 1:
-        raise InputError("--np", args.np, "an integer >= 1")
+    for name in ("np", "replicas"):
+        value = getattr(args, name)
+        if not isinstance(value, int) or value < 1:
+            raise InputError(f"--{name}", value, "an integer >= 1")
+    n = args.replicas
+    if args.replica is not None and not 1 <= args.replica <= n:
+        raise InputError("--replica", args.replica, f"an integer in [1, {n}] (--replicas {n})")
+    cores = os.cpu_count() or 1
+    jobs = args.jobs if args.jobs is not None else max(1, min(n, cores // args.np))
+    replicas.check_jobs(jobs, args.np, args.force_jobs, cores)
     found = protocol.read_variants(args.protocol)
     base_name = found[0][1].name.split("[")[0]
-    out = args.out or default_out(base_name, [p.run_hash() for _, p in found])
-    opts = RunOptions(np=args.np, binary=args.liggghts, keep_dumps=args.keep_dumps,
-                      progress=not args.quiet)
+    if n > 1:
+        hashes = [p.run_hash() for _, v in found for _, p in replicas.members(v, n)]
+    else:
+        hashes = [p.run_hash() for _, p in found]
+    out = args.out or default_out(base_name, hashes)
+    runs: list[tuple[Path, protocol.Protocol]] = []
     for label, proto in found:
         target = out / label if label else out
-        summary = Runner(proto, target, opts).run()
+        if n == 1:
+            runs.append((target, proto))
+            continue
+        replicas.write_manifest(target, proto, n)
+        for k, (rlabel, rproto) in enumerate(replicas.members(proto, n), start=1):
+            if args.replica is None or args.replica == k:
+                runs.append((target / rlabel, rproto))
+
+    def run_one(proto, target, on_tap):
+        opts = RunOptions(np=args.np, binary=args.liggghts, keep_dumps=args.keep_dumps,
+                          progress=not args.quiet and jobs == 1 and len(runs) == 1,
+                          on_tap=on_tap)
+        return Runner(proto, target, opts).run()
+
+    summaries = replicas.run_set(runs, run_one, jobs,
+                                 progress=not args.quiet and (jobs > 1 or len(runs) > 1))
+    for (target, _), summary in zip(runs, summaries, strict=True):
         last = summary["taps"][-1] if summary["taps"] else {}
         print(json.dumps({"out": str(target), "status": summary["status"],
                           "n_particles": summary["n_particles"], "taps": len(summary["taps"]),

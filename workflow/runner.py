@@ -44,6 +44,7 @@ class RunOptions:
     progress: bool = True
     max_segments: int | None = None  # stop after this many new segments (tests, debugging)
     use_cache: bool = True  # reuse finished stages shared with other runs (stagecache)
+    on_tap: Callable[[int], None] | None = None  # told of every tap done (a shared display)
 
 
 def file_digest(path: Path) -> dict[str, Any]:
@@ -79,9 +80,11 @@ def check_restart(path: Path) -> None:
 
 
 class _Progress:
-    def __init__(self, total: int, enabled: bool):
+    def __init__(self, total: int, enabled: bool,
+                 on_tap: Callable[[int], None] | None = None):
         self.bar = None
         self.enabled = enabled
+        self.on_tap = on_tap
         if enabled:
             from tqdm import tqdm
 
@@ -99,6 +102,8 @@ class _Progress:
     def tap(self, n: int = 1) -> None:
         if self.bar is not None:
             self.bar.update(n)
+        if self.on_tap is not None and n:
+            self.on_tap(n)
 
     def note(self, text: str) -> None:
         if self.bar is None and self.enabled:
@@ -143,7 +148,7 @@ class Runner:
                 return old
             diskspace.check(self.proto, self.layout.root, self.options.keep_dumps)
             planned = sum(s.taps for s in self.proto.stages if isinstance(s, TapStage))
-            progress = _Progress(planned, self.options.progress)
+            progress = _Progress(planned, self.options.progress, self.options.on_tap)
             try:
                 complete = self._run_stages(progress)
             finally:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import threading
 from pathlib import Path
 
 COMPLETE = "COMPLETE"
@@ -72,7 +73,8 @@ def store(root: Path | None, key: str, stage_dir: Path) -> None:
     if (root / key / COMPLETE).exists():
         return
     root.mkdir(parents=True, exist_ok=True)
-    tmp = root / f".{key}.{os.getpid()}.part"
+    # per process and thread: the runs of a replica set store from threads of one process
+    tmp = root / f".{key}.{os.getpid()}-{threading.get_ident()}.part"
     with contextlib.suppress(FileNotFoundError):
         shutil.rmtree(tmp)
     try:
