@@ -151,6 +151,7 @@ def _common(proto: Protocol, stage_index: int, np_ranks: int, contacts: bool) ->
         # LIGGGHTS' SI check refuses E > 1 GPa unless told the particles are hard
         "hard_particles": modulus > HARD_PARTICLES_ABOVE_PA,
         "restitution": [_g(b.restitution)] * nt * nt, "friction": [_g(b.friction)] * nt * nt,
+        "rolling": [_g(b.rolling_friction)] * nt * nt if b.rolling_friction > 0 else None,
         "mesh_file": "cell.stl", "gravity": scene.gravity, "drag": drag0,
         "drag_scales": [(i + 1, float(di / b.diameter_m)) for i, di in enumerate(d)],
         "thermo_every": 1_000_000_000, "contacts": contacts,

@@ -42,7 +42,13 @@ class Beads:
     friction: float = spec(0.5, lo=0.0, hi=2.0, doc="bead-bead and bead-wall sliding friction",
                            source="wet glass 0.1-0.5; DEM practice 0.3-0.5")
     restitution: float = spec(0.5, lo=0.05, hi=1.0, doc="normal restitution of the contact "
-                              "damping (collisions in water are overdamped anyway: St ~ 0.01)")
+                              "damping (collisions in water are overdamped anyway: St ~ 0.01); "
+                              "lower values stand in for the lubrication damping of a wet "
+                              "contact")
+    rolling_friction: float = spec(0.0, lo=0.0, hi=1.0, doc="coefficient of rolling friction "
+                                   "(LIGGGHTS' cdt model: a constant torque mu_r k_n delta R* "
+                                   "against rolling; 0 = none)",
+                                   source="a measured knob: benchmarks/bench_dem_knobs.py")
 
     def classes(self) -> tuple[np.ndarray, np.ndarray]:
         """Diameters (m) and number weights of the discrete size classes.
