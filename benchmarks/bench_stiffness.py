@@ -10,6 +10,11 @@ each modulus E of ``--moduli``, from that same compacted state:
     2 null taps at E (the first re-settles the pack at the new stiffness, the second is the
     control: a tap's duration with the cell at rest), then ``--gentle`` gentle 50 nm taps at E.
 
+Between the compaction and the switch, SETTLE_TAPS null taps at 10 MPa let the pack stop
+creeping under its overburden (measured: a compacted pack's kinetic energy stays ~300x above
+the quiet threshold for ~4 taps' time; a null tap taken then slides contacts by creep, not by
+the drive).
+
 LIGGGHTS needs ``hard_particles yes`` above 1 GPa (the decks set it). At 63 GPa a 1 kHz cycle
 is ~3e5 steps. Run directories are kept in ``--work`` (reused when rerun); ``--replicas K``
 repeats everything on K packs (independent preparation seeds) for the pack-to-pack error.
@@ -35,6 +40,7 @@ from pathlib import Path
 
 OUT = Path(__file__).parent / "out"
 MODULI = (1e7, 1e8, 1e9, 6.3e10)
+SETTLE_TAPS = 6
 SEEDS = (15485863, 32452843, 49979687, 67867967, 86028121)
 
 
@@ -52,6 +58,10 @@ def protocol_doc(window: float, modulus: float | None, gentle: int, seed: int,
         "stages": [{"kind": "prepare", "seed": seed},
                    {"kind": "compact", "amplitude_m": 300e-9, "taps": 20, "target_phi": 0.56,
                     "check_every": 5, "keep_contacts": "none"},
+                   # under the overburden a freshly compacted pack creeps for ~40 ms (its
+                   # kinetic energy stays ~300x above quiet): let it settle at the soft
+                   # modulus, where waiting is cheap, before any measurement
+                   {"kind": "null", "taps": SETTLE_TAPS, "keep_contacts": "none"},
                    {"kind": "null", "taps": 2, "keep_particles": "all",
                     "keep_contacts": "all", **stiff},
                    {"kind": "gentle", "amplitude_m": 50e-9, "taps": gentle,
