@@ -150,7 +150,7 @@ def periods_from_params(params: dict):
 
 def _window(params: dict):
     try:
-        from taplab.analysis.packing import Window
+        from taplab.workflow.packing import Window
     except ImportError:
         return None
     cell = params.get("scene", {}).get("cell", {})
@@ -293,7 +293,7 @@ def _state_record(C, material, state, tap: int, ctol: float, window) -> dict:
                                state.particle_id, ctol)
     phi_s = phi_b = float("nan")
     if window is not None:
-        from taplab.analysis.packing import phi_bulk, phi_surface
+        from taplab.workflow.packing import phi_bulk, phi_surface
 
         phi_s = phi_surface(state.position, state.radius, window)
         phi_b = phi_bulk(state.position, state.radius, window)

@@ -189,7 +189,7 @@ def contact_forces(material: Material, pairs: Mapping[str, np.ndarray] | None = 
     material
         Bead (and wall) material.
     pairs, walls
-        Columns of pair and wall contacts as read by :mod:`taplab.analysis.dumps` (need
+        Columns of pair and wall contacts as read by :mod:`taplab.workflow.dumps` (need
         ``force_normal``, ``force_tangential``, ``history``, ``overlap``; pairs also
         ``pos_i, pos_j`` when no radii are given). The first three history values are taken
         as the tangential spring, which is all of it for ``tangential history``; with other

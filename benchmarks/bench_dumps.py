@@ -5,7 +5,7 @@ Run:  .venv/bin/python benchmarks/bench_dumps.py [--snapshots 20] [--rows 6000] 
 1. A pair dump of ``--snapshots`` snapshots of ``--rows`` contacts (rows of the golden pack
    repeated; ~6000 contacts is a 3000-bead pack) is written plain and gzipped to a temporary
    folder and read by
-   - ``iter_local`` (taplab.analysis.dumps),
+   - ``iter_local`` (taplab.workflow.dumps),
    - the naive way: header lines by Python, each block through ``pandas.read_csv``,
    - the same with ``np.fromstring`` as the block parser,
    - the naiver way: ``pandas.read_csv(path, skiprows=..., nrows=...)`` per snapshot.
@@ -52,7 +52,7 @@ def make_dump(path: Path, snapshots: int, rows: int) -> None:
 
 
 def read_taplab(path: Path) -> int:
-    from taplab.analysis.dumps import iter_local
+    from taplab.workflow.dumps import iter_local
 
     return sum(len(s) for s in iter_local(path))
 
@@ -153,7 +153,7 @@ def best(fn, path: Path, repeat: int) -> tuple[float, int]:
 
 
 def liggghts_cost(tmp: Path) -> dict | None:
-    from taplab.analysis.dumps import iter_custom, iter_local
+    from taplab.workflow.dumps import iter_custom, iter_local
 
     exe = shutil.which("liggghts")
     if exe is None:

@@ -113,7 +113,7 @@ def test_safe_step_keeps_hertz_overlaps_and_the_overlap_limit_stops_the_run(safe
 
 
 def _window(proto):
-    from taplab.analysis.packing import Window
+    from taplab.workflow.packing import Window
 
     scene = proto.scene
     lx, ly = scene.cell.window(scene.beads)

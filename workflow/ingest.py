@@ -1,6 +1,6 @@
 """From the dumps of one LIGGGHTS segment to its ``states.h5`` and per-tap records.
 
-A segment's kept rest states are parsed once (streaming readers of ``taplab.analysis.dumps``),
+A segment's kept rest states are parsed once (streaming readers of ``taplab.workflow.dumps``),
 written to ``SEGMENT/states.h5`` atomically, and the text dumps are then removed unless asked
 to keep them: nothing downstream reads them again.
 """
@@ -13,10 +13,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from taplab.analysis import dumps
-from taplab.analysis.packing import Window, phi_bulk, phi_surface
-from taplab.workflow import layout, store
+from taplab.workflow import dumps, layout, store
 from taplab.workflow.errors import SimulationError
+from taplab.workflow.packing import Window, phi_bulk, phi_surface
 
 _DUMP_RE = re.compile(r"(particles|pairs|walls)_(\d+)\.dump$")
 

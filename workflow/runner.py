@@ -24,10 +24,10 @@ from importlib.metadata import version as pkg_version
 from pathlib import Path
 from typing import Any
 
-from taplab.analysis.packing import Window
 from taplab.workflow import deck, diskspace, ingest, layout, liggghts, stagecache, store
 from taplab.workflow.errors import DataError
 from taplab.workflow.mesh import write_cell
+from taplab.workflow.packing import Window
 from taplab.workflow.protocol import Prepare, Protocol, TapStage
 from taplab.workflow.rundir import RunDir
 
