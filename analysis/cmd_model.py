@@ -70,8 +70,8 @@ def run(args: argparse.Namespace) -> int:
     """Run ``taplab model``; returns the exit code."""
     import warnings
 
-    from taplab.analysis import trap_forms
-    from taplab.analysis.trap_model import AccuracyWarning, TrapModel
+    from taplab.analysis.trap import forms as trap_forms
+    from taplab.analysis.trap.model import AccuracyWarning, TrapModel
     from taplab.workflow import store
 
     times = _parse_times(args.times)
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _figures(args: argparse.Namespace, out: dict) -> dict:
-    from taplab.analysis import trap_figures
+    from taplab.analysis.trap import figures as trap_figures
     from taplab.workflow import store
 
     d = args.figure

@@ -15,7 +15,7 @@ Three things are done with them:
 * the paper's forms are fitted to the DEM's ``F(t_w)`` with ``dsigma / (mu sigma0)`` (and
   optionally the number of model time units per tap) free (:func:`fit_paper_model`).
 
-The model itself is solved by :mod:`taplab.analysis.trap_model`; this module only feeds it and
+The model itself is solved by :mod:`taplab.analysis.trap.model`; this module only feeds it and
 scores it. Forces are in newtons, ``t_w`` in taps. ``dsigma_over_sigma0`` is reported in the
 paper's convention ``x = dsigma / (mu sigma0)``: the paper sets mu = 1, and with mu != 1 the
 model maps onto mu = 1 by ``sigma_t -> sigma_t / mu`` (the glass transition stays at x = 1).
@@ -310,9 +310,9 @@ def check_tau_tracks_inverse_F(tw: ArrayLike, tau: ArrayLike, tau_err: ArrayLike
 
 def _trap_module():
     try:
-        from taplab.analysis import trap_model
+        from taplab.analysis.trap import model as trap_model
     except ImportError as exc:  # pragma: no cover - depends on the installed tree
-        raise ConfigError(f"the trap model (taplab.analysis.trap_model) is unavailable: {exc}"
+        raise ConfigError(f"the trap model (taplab.analysis.trap.model) is unavailable: {exc}"
                           ) from None
     return trap_model
 

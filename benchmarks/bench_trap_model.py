@@ -28,8 +28,11 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from taplab.analysis import trap_forms, trap_inputs, trap_reference, trap_spectral
-from taplab.analysis.trap_model import AccuracyWarning, TrapModel
+from taplab.analysis.trap import forms as trap_forms
+from taplab.analysis.trap import inputs as trap_inputs
+from taplab.analysis.trap import reference as trap_reference
+from taplab.analysis.trap import spectral as trap_spectral
+from taplab.analysis.trap.model import AccuracyWarning, TrapModel
 
 OUT = Path(__file__).parent / "out"
 T = np.unique(np.round(np.logspace(0, 6, 61)))

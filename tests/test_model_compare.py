@@ -8,7 +8,7 @@ from scipy import special
 from taplab.analysis import model_compare as mc
 from taplab.workflow.errors import InputError
 
-trap_model = pytest.importorskip("taplab.analysis.trap_model")
+trap_model = pytest.importorskip("taplab.analysis.trap.model")
 
 
 def _paper_F(x, tw):

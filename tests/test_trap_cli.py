@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from taplab.analysis import trap_forms
+from taplab.analysis.trap import forms as trap_forms
 from taplab.workflow import cli
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from taplab.analysis.trap_fit import fit_yield_curve, model_curve
+from taplab.analysis.trap.fit import fit_yield_curve, model_curve
 from taplab.workflow.errors import InputError
 
 

@@ -8,8 +8,10 @@ import warnings
 import numpy as np
 import pytest
 from scipy import integrate
-from taplab.analysis import trap_forms, trap_inputs, trap_spectral
-from taplab.analysis.trap_model import AccuracyWarning, NotComputedError, TrapModel
+from taplab.analysis.trap import forms as trap_forms
+from taplab.analysis.trap import inputs as trap_inputs
+from taplab.analysis.trap import spectral as trap_spectral
+from taplab.analysis.trap.model import AccuracyWarning, NotComputedError, TrapModel
 from taplab.workflow.errors import InputError
 
 CLOCKS = ("continuous", "taps")
@@ -191,7 +193,7 @@ def test_aging_exponents_near_linear(clock):
     # The paper: time between events grows linearly. The model is Bouchaud's trap model
     # with exponent x, so 1/F ~ t^(1 - x) up to log corrections: 0.95 for x = 0.05;
     # measured 0.94-0.95 over 1e1..1e4, hence the 0.02 window.
-    from taplab.analysis.trap_figures import measure_exponents
+    from taplab.analysis.trap.figures import measure_exponents
 
     res = measure_exponents(0.05, 1.0, clock, (10.0, 1e4), levels=(0.9,))
     assert res["inv_F"]["exponent"] == pytest.approx(0.95, abs=0.02)

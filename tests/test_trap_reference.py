@@ -6,8 +6,9 @@ import itertools
 
 import numpy as np
 import pytest
-from taplab.analysis import trap_forms, trap_reference
-from taplab.analysis.trap_model import TrapModel
+from taplab.analysis.trap import forms as trap_forms
+from taplab.analysis.trap import reference as trap_reference
+from taplab.analysis.trap.model import TrapModel
 from taplab.workflow.errors import InputError
 
 X = 0.05  # the paper's Fig. 4 value

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
-from taplab.analysis import trap_forms
+from taplab.analysis.trap import forms
 from taplab.workflow.errors import InputError
 
 
@@ -53,7 +53,7 @@ def grid_cells(dsigma: float, sigma0: float = 1.0, mu: float = 1.0, n_sigma_n: i
     ST = Q * mu * SN
     area = (mu * SN) * (sigma_n_max / n_sigma_n) / n_q
     mass = np.repeat(row[:, None] / n_q, n_q, axis=1)
-    omega = trap_forms.omega_paper(SN, ST, dsigma, mu)
+    omega = forms.omega_paper(SN, ST, dsigma, mu)
     return GridCells(SN.ravel(), ST.ravel(), area.ravel(), omega.ravel(), mass.ravel())
 
 
@@ -116,7 +116,7 @@ def monte_carlo_taps(dsigma: float, n_taps: int, n_contacts: int = 100_000,
     st = rng.random(n_contacts) * mu * sn  # uniform on [0, mu sigma_n]
     F = np.empty(n_taps)
     for n in range(n_taps):
-        yld = rng.random(n_contacts) < trap_forms.omega_paper(sn, st, dsigma, mu)
+        yld = rng.random(n_contacts) < forms.omega_paper(sn, st, dsigma, mu)
         F[n] = yld.mean()
         k = int(yld.sum())
         sn[yld] = rng.exponential(sigma0, k)
@@ -137,7 +137,7 @@ def monte_carlo_not_yielded(dsigma: float, t_w: int, t: int, n_contacts: int = 1
     alive = np.ones(n_contacts, bool)
     out = [1.0]
     for n in range(t_w + t):
-        yld = rng.random(n_contacts) < trap_forms.omega_paper(sn, st, dsigma, mu)
+        yld = rng.random(n_contacts) < forms.omega_paper(sn, st, dsigma, mu)
         k = int(yld.sum())
         sn[yld] = rng.exponential(sigma0, k)
         st[yld] = rng.random(k) * mu * sn[yld]
@@ -172,7 +172,7 @@ def monte_carlo_continuous(dsigma: float, edges: ArrayLike, n_contacts: int = 10
     counts = np.zeros(batches * nb)
     idx = np.arange(n_contacts)
     while idx.size:
-        om = trap_forms.omega_paper(sn[idx], st[idx], dsigma, mu)
+        om = forms.omega_paper(sn[idx], st[idx], dsigma, mu)
         with np.errstate(divide="ignore"):
             clock[idx] += rng.exponential(1.0, idx.size) / om
         idx = idx[clock[idx] < t_end]

@@ -1,6 +1,6 @@
 """Spectral solver of the mean-field trap model: quadrature, eigenmodes and exact kernels.
 
-The derivation is in :mod:`taplab.analysis.trap_model`. This module holds the numerics:
+The derivation is in :mod:`taplab.analysis.trap.model`. This module holds the numerics:
 
 * :func:`depth_quadrature` — graded Gauss-Legendre panels in the trap depth ``u``;
 * :func:`spectrum` — the modes ``(lam, w)`` of :math:`-\\mathrm{diag}(\\omega) + s s^T`;

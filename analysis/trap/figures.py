@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from taplab.analysis.trap_model import AccuracyWarning, TrapModel
+from taplab.analysis.trap import forms
+from taplab.analysis.trap.model import AccuracyWarning, TrapModel
 
 PAPER_TW = (1, 10, 100, 1000, 10000)
 EXPERIMENT_EXPONENT = (1.2, 0.2)
@@ -81,7 +82,6 @@ def figure_distributions(path: str | Path, dsigma: float = 0.05, sigma0: float =
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from taplab.analysis import trap_forms
 
     sol = TrapModel(dsigma, sigma0).solve(list(t_w), clock)
     sn = np.linspace(0.005, 4.0, 200) * sigma0
@@ -95,7 +95,7 @@ def figure_distributions(path: str | Path, dsigma: float = 0.05, sigma0: float =
                   label=rf"$t_w = {tw:g}$")
         ax_b.plot(st / sigma0, sol.tangential_distribution(sigma0, st, tw) * sigma0 ** 2,
                   color=c, label=rf"$t_w = {tw:g}$")
-    ax_b.plot(st / sigma0, trap_forms.p_rej_paper(sigma0, st, sigma0) * sigma0 ** 2, "k--",
+    ax_b.plot(st / sigma0, forms.p_rej_paper(sigma0, st, sigma0) * sigma0 ** 2, "k--",
               lw=1, label=r"$P_{rej}$")
     ax_a.set_xlabel(r"normal force $\sigma_n/\sigma_0$ [1]")
     ax_a.set_ylabel(r"$\sigma_0\,P(\sigma_n, t_w)$ [1]")

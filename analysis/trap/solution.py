@@ -1,6 +1,6 @@
 """Result of a trap-model solve: F, populations, tau and force distributions, in one clock.
 
-:class:`TrapSolution` evaluates everything from the modes of :mod:`taplab.analysis.trap_model`
+:class:`TrapSolution` evaluates everything from the modes of :mod:`taplab.analysis.trap.model`
 (see its docstring for the derivation): the not-yielded fraction from the populations at
 ``t_w``, ``tau`` by root finding on it, and the joint, normal and tangential distributions from
 :math:`P = P_0 S + P_{rej} G`. Each quantity is computed at two resolutions; the difference is
@@ -16,12 +16,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from taplab.analysis import trap_inputs, trap_spectral
-from taplab.analysis.trap_spectral import CLOCKS, Spectrum
+from taplab.analysis.trap import inputs, spectral
+from taplab.analysis.trap.spectral import CLOCKS, Spectrum
 from taplab.workflow.errors import InputError
 
 if TYPE_CHECKING:
-    from taplab.analysis.trap_model import TrapModel
+    from taplab.analysis.trap.model import TrapModel
 
 #: total-probability defect above which a solution warns
 MASS_TOL = 1e-9
@@ -60,7 +60,7 @@ def check_times(times: ArrayLike, clock: str, name: str = "times") -> np.ndarray
 class State:
     """Measures and modes for one horizon and one resolution."""
 
-    meas: trap_inputs.Measures
+    meas: inputs.Measures
     spec: Spectrum
     extra: Spectrum | None = None  # exponential sum of F for a general initial state
 
@@ -69,7 +69,7 @@ class State:
         return self.spec if self.extra is None else self.extra
 
 
-def initial_response(meas: trap_inputs.Measures, spec: Spectrum) -> Spectrum | None:
+def initial_response(meas: inputs.Measures, spec: Spectrum) -> Spectrum | None:
     """F from a general initial state as one exponential sum (poles lam and -omega_0).
 
     ``c_j [S_j + G(omega_j)]`` split by partial fractions; used for ``G`` only, where it
@@ -90,15 +90,15 @@ def initial_response(meas: trap_inputs.Measures, spec: Spectrum) -> Spectrum | N
 def yield_of(state: State, t: np.ndarray, clock: str) -> np.ndarray:
     meas = state.meas
     if meas.starts_rejuvenated:
-        return trap_spectral.yield_from_injection(state.spec, t, clock)
+        return spectral.yield_from_injection(state.spec, t, clock)
     c = meas.m0 * meas.omega_0
-    direct = trap_spectral.evolve(-meas.omega_0[None, :], t[:, None], clock) @ c
-    return direct + trap_spectral.renewal_integral(state.spec, meas.omega_0, t, clock) @ c
+    direct = spectral.evolve(-meas.omega_0[None, :], t[:, None], clock) @ c
+    return direct + spectral.renewal_integral(state.spec, meas.omega_0, t, clock) @ c
 
 
 def renewed(state: State, omega: np.ndarray, t: np.ndarray, clock: str) -> np.ndarray:
     """G(omega, t) of the actual initial state, shape (len(t), len(omega)), >= 0."""
-    g = trap_spectral.renewal_integral(state.response(), omega, t, clock)
+    g = spectral.renewal_integral(state.response(), omega, t, clock)
     return np.maximum(g, 0.0)
 
 
@@ -181,7 +181,7 @@ class TrapSolution:
         om0 = meas.omega_p if meas.starts_rejuvenated else meas.omega_0
         m0 = meas.p if meas.starts_rejuvenated else meas.m0
         f0 = meas.p_frozen if meas.starts_rejuvenated else meas.m0_frozen
-        virgin = m0 * trap_spectral.evolve(-om0, t_w, clock)
+        virgin = m0 * spectral.evolve(-om0, t_w, clock)
         return (np.concatenate([meas.omega_p, om0]), np.concatenate([meas.p * g, virgin]),
                 f0 + meas.p_frozen * g_frozen)
 
@@ -189,7 +189,7 @@ class TrapSolution:
     def _surviving(pop: tuple[np.ndarray, np.ndarray, float], dt: np.ndarray, clock: str
                    ) -> np.ndarray:
         om, m, frozen = pop
-        c = trap_spectral.evolve(-om[None, :], dt[:, None], clock) @ m + frozen
+        c = spectral.evolve(-om[None, :], dt[:, None], clock) @ m + frozen
         return np.clip(c, 0.0, 1.0)
 
     def _not_yielded(self, st: State, t_w: float, dt: np.ndarray) -> np.ndarray:
@@ -271,7 +271,7 @@ class TrapSolution:
         m = self.model
         om = np.clip(m.omega_at(sn, stt), 0.0, 1.0)
         g = renewed(st, om, np.array([t]), self.clock)[0]
-        surv = trap_spectral.evolve(-om, t, self.clock)
+        surv = spectral.evolve(-om, t, self.clock)
         return m.p0_at(sn, stt) * surv + m.p_rej_at(sn, stt) * g
 
     def normal_distribution(self, sigma_n: ArrayLike, t: float) -> np.ndarray:
@@ -287,9 +287,9 @@ class TrapSolution:
             for k, s in enumerate(sn):
                 if s <= 0:
                     continue
-                edges = trap_spectral.depth_edges(m.dsigma, m.mu * s, m.mu * s, panel,
+                edges = spectral.depth_edges(m.dsigma, m.mu * s, m.mu * s, panel,
                                                   graded=False)
-                u, w = trap_spectral.gauss_panels(edges, nodes)
+                u, w = spectral.gauss_panels(edges, nodes)
                 out[level, k] = w @ self._joint(st, np.full(u.size, s), m.mu * s - u, t)
         res = self._compare("normal_distribution", out[1], out[0])
         return res.reshape(np.shape(sigma_n)) if np.ndim(sigma_n) else res[0]

@@ -15,6 +15,9 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
+from taplab.analysis.trap.model import AccuracyWarning, TrapModel
+from taplab.analysis.trap.solution import yield_of
+from taplab.analysis.trap.spectral import CLOCKS
 from taplab.workflow.errors import InputError
 
 X_BOUNDS = (1e-3, 1e2)
@@ -58,15 +61,13 @@ class YieldFit:
 
 def model_curve(x: float, t: np.ndarray, clock: str, t0: float = 1.0) -> np.ndarray:
     """The paper's ``F`` at observed times ``t`` for ``x`` and time scale ``t0``."""
-    from taplab.analysis import trap_model, trap_solution
-
-    model = trap_model.TrapModel(x, 1.0, 1.0)
+    model = TrapModel(x, 1.0, 1.0)
     tm = np.asarray(t, float) / t0
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", trap_model.AccuracyWarning)
+        warnings.simplefilter("ignore", AccuracyWarning)
         # one resolution (error ~1e-8, far below any data) and real model times
         state = model.state(max(1.0, float(tm.max())), 0)
-        return trap_solution.yield_of(state, tm, clock) / t0
+        return yield_of(state, tm, clock) / t0
 
 
 def fit_yield_curve(t: ArrayLike, F_obs: ArrayLike, F_err: ArrayLike | None = None,
@@ -90,7 +91,6 @@ def fit_yield_curve(t: ArrayLike, F_obs: ArrayLike, F_err: ArrayLike | None = No
     YieldFit
     """
     from scipy.optimize import least_squares
-    from taplab.analysis.trap_spectral import CLOCKS
 
     if clock not in CLOCKS:
         raise InputError("clock", clock, "one of " + ", ".join(CLOCKS))

@@ -106,7 +106,7 @@ form above).
 Stationary state (x > 1)
 ------------------------
 :math:`P_s = F_s P_{rej}/\omega_y` with :math:`F_s = 1/\int\rho_{rej}/\omega\,du =
-1/(x\ln(x/(x-1)))`, shared by both clocks (see :mod:`taplab.analysis.trap_forms`).
+1/(x\ln(x/(x-1)))`, shared by both clocks (see :mod:`taplab.analysis.trap.forms`).
 """
 
 from __future__ import annotations
@@ -118,8 +118,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from taplab.analysis import trap_forms, trap_inputs, trap_spectral
-from taplab.analysis.trap_solution import (
+from taplab.analysis.trap import forms, inputs, spectral
+from taplab.analysis.trap.solution import (
     MASS_TOL,
     AccuracyWarning,
     NotComputedError,
@@ -266,14 +266,14 @@ class TrapModel:
         if self._omega_fn is not None:
             return np.asarray(self._omega_fn(np.asarray(sigma_n, float),
                                              np.asarray(sigma_t, float)), float)
-        return trap_forms.omega_paper(sigma_n, sigma_t, self.dsigma, self.mu)
+        return forms.omega_paper(sigma_n, sigma_t, self.dsigma, self.mu)
 
     def p_rej_at(self, sigma_n: ArrayLike, sigma_t: ArrayLike) -> np.ndarray:
         """Rejuvenated density at ``(sigma_n, sigma_t)``."""
         if self._p_rej_fn is not None:
             return np.asarray(self._p_rej_fn(np.asarray(sigma_n, float),
                                              np.asarray(sigma_t, float)), float)
-        return trap_forms.p_rej_paper(sigma_n, sigma_t, self.sigma0, self.mu)
+        return forms.p_rej_paper(sigma_n, sigma_t, self.sigma0, self.mu)
 
     def p0_at(self, sigma_n: ArrayLike, sigma_t: ArrayLike) -> np.ndarray:
         """Initial density at ``(sigma_n, sigma_t)``."""
@@ -287,24 +287,24 @@ class TrapModel:
         # the fine level has more nodes and narrower panels, so both error sources show
         return (self.nodes, self.panel) if level == 0 else (self.nodes + 4, 0.75 * self.panel)
 
-    def _build(self, horizon: float, level: int) -> trap_inputs.Measures:
+    def _build(self, horizon: float, level: int) -> inputs.Measures:
         n, panel = self.resolution(level)
         if self._table is not None:
             tb = self._table
-            return trap_inputs.table_measures(tb["depth"], tb["omega"], tb["rho_rej"],
+            return inputs.table_measures(tb["depth"], tb["omega"], tb["rho_rej"],
                                               tb["rho0"], horizon, n)
         if self._points is not None:
             pt = self._points
-            return trap_inputs.point_measures(pt["omega"], pt["p"], pt["m0"], horizon, n,
+            return inputs.point_measures(pt["omega"], pt["p"], pt["m0"], horizon, n,
                                               panel / 2)
         if self.is_paper:
-            return trap_inputs.paper_measures(self.dsigma, self.sigma0, self.mu, horizon, n,
+            return inputs.paper_measures(self.dsigma, self.sigma0, self.mu, horizon, n,
                                               panel)
-        sn, st, w = trap_inputs.cone_points(self.dsigma, self.sigma0, self.mu, n, panel,
+        sn, st, w = inputs.cone_points(self.dsigma, self.sigma0, self.mu, n, panel,
                                             horizon)
         om = self.omega_at(sn, st)
         m0 = None if self._p0_fn is None else w * self.p0_at(sn, st)
-        return trap_inputs.point_measures(om, w * self.p_rej_at(sn, st), m0, horizon, n,
+        return inputs.point_measures(om, w * self.p_rej_at(sn, st), m0, horizon, n,
                                           panel / 2)
 
     def state(self, horizon: float, level: int) -> State:
@@ -315,7 +315,7 @@ class TrapModel:
         key = (max(0, math.ceil(math.log10(max(horizon, 1.0)) - 1e-9)), level)
         if key not in self._cache:
             meas = self._build(10.0 ** key[0], level)
-            spec = trap_spectral.spectrum(meas.omega_p, meas.p, conserved=meas.p_frozen < 1e-15)
+            spec = spectral.spectrum(meas.omega_p, meas.p, conserved=meas.p_frozen < 1e-15)
             self._cache[key] = State(meas, spec, initial_response(meas, spec))
         return self._cache[key]
 
@@ -371,5 +371,5 @@ class TrapModel:
                                "rtol": self.rtol}
         if kind in ("paper", "functions"):
             out.update(dsigma=self.dsigma, sigma0=self.sigma0, mu=self.mu,
-                       x=trap_forms.trap_exponent(self.dsigma, self.sigma0, self.mu))
+                       x=forms.trap_exponent(self.dsigma, self.sigma0, self.mu))
         return out

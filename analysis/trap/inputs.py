@@ -1,6 +1,6 @@
 """From model inputs to discrete measures over the yield probability ``omega``.
 
-The solver needs only two measures on ``omega`` (see :mod:`taplab.analysis.trap_model`): the
+The solver needs only two measures on ``omega`` (see :mod:`taplab.analysis.trap.model`): the
 rejuvenated one ``p`` and the initial one ``m0``. This module builds them, with their quadrature
 errors under control, for every kind of input:
 
@@ -22,7 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from taplab.analysis import trap_forms, trap_spectral
+from taplab.analysis.trap import forms, spectral
 from taplab.workflow.errors import InputError
 
 #: a contact with omega * horizon below this is frozen over the horizon
@@ -90,17 +90,17 @@ def paper_measures(dsigma: float, sigma0: float, mu: float, horizon: float, node
     u_freeze = dsigma * np.log(horizon / EPS_FREEZE)
     u_tail = 38.0 * scale  # rho_rej mass beyond is below 1e-18
     u_max = min(u_freeze, u_tail)
-    edges = trap_spectral.depth_edges(dsigma, scale, u_max, panel)
+    edges = spectral.depth_edges(dsigma, scale, u_max, panel)
     first = int(np.searchsorted(edges, min(dsigma * panel, scale * panel, u_max) * (1 - 1e-12)))
     # First panel: a Gauss rule for the weight E1 itself (Lanczos on a graded fine rule), so
     # its log singularity costs `nodes` points, not a graded cascade of panels.
-    u_in, w_in = trap_spectral.gauss_panels(edges[: first + 1], 16)
-    m_in = w_in * trap_forms.rho_rej_paper(u_in, sigma0, mu)
-    u0, w0 = trap_spectral.gauss_from_measure(u_in, m_in / m_in.sum(), nodes)
-    u1, w1 = trap_spectral.gauss_panels(edges[first:], nodes)
+    u_in, w_in = spectral.gauss_panels(edges[: first + 1], 16)
+    m_in = w_in * forms.rho_rej_paper(u_in, sigma0, mu)
+    u0, w0 = spectral.gauss_from_measure(u_in, m_in / m_in.sum(), nodes)
+    u1, w1 = spectral.gauss_panels(edges[first:], nodes)
     u = np.concatenate([u0, u1])
-    p = np.concatenate([w0 * m_in.sum(), w1 * trap_forms.rho_rej_paper(u1, sigma0, mu)])
-    frozen = float(trap_forms.rho_rej_tail(u_max, sigma0, mu))
+    p = np.concatenate([w0 * m_in.sum(), w1 * forms.rho_rej_paper(u1, sigma0, mu)])
+    frozen = float(forms.rho_rej_tail(u_max, sigma0, mu))
     omega = np.exp(-u / dsigma)
     omega, p, extra = _split_frozen(omega, p, horizon)
     frozen += extra
@@ -138,7 +138,7 @@ def _reduce(omega: np.ndarray, mass: np.ndarray, nodes: int, panel: float
     count = max(1, int(np.ceil((hi - lo) / panel)))
     edges = np.linspace(lo, hi, count + 1)
     edges[-1] = np.nextafter(hi, np.inf)
-    zr, mr = trap_spectral.lanczos_reduce(z, mass, edges, nodes)
+    zr, mr = spectral.lanczos_reduce(z, mass, edges, nodes)
     return np.exp(-zr), mr
 
 
@@ -179,18 +179,18 @@ def cone_points(dsigma: float, sigma0: float, mu: float, nodes: int, panel: floa
     factor is resolved near the Coulomb limit whatever ``sigma_n``), and on panels of the
     force scale below it, where only the mass matters.
     """
-    sn_edges = trap_spectral.depth_edges(dsigma, sigma0, 40.0 * sigma0, panel)
-    sn, wn = trap_spectral.gauss_panels(sn_edges, nodes)
+    sn_edges = spectral.depth_edges(dsigma, sigma0, 40.0 * sigma0, panel)
+    sn, wn = spectral.gauss_panels(sn_edges, nodes)
     u_fine = dsigma * np.log(horizon / EPS_FREEZE)
     sns, sts, ws = [], [], []
     for s, w in zip(sn, wn, strict=True):
         top = mu * s
-        u_edges = trap_spectral.depth_edges(dsigma, top, min(top, u_fine), panel, graded=False)
+        u_edges = spectral.depth_edges(dsigma, top, min(top, u_fine), panel, graded=False)
         if top > u_fine:
             # only the mass matters below the freezing depth: panels of the force scale
             deep = np.linspace(u_fine, top, int(np.ceil((top - u_fine) / (2.0 * sigma0))) + 1)
             u_edges = np.concatenate([u_edges, deep[1:]])
-        u, wu = trap_spectral.gauss_panels(u_edges, nodes)
+        u, wu = spectral.gauss_panels(u_edges, nodes)
         sns.append(np.full(u.size, s))
         sts.append(mu * s - u)
         ws.append(w * wu)
