@@ -1,8 +1,13 @@
 """The ``taplab`` console command.
 
 Each subcommand lives in its own module exposing ``register(subparsers)``; the module adds its
-parser and sets ``func`` to a callable ``(args) -> int``. Heavy imports (pyvista, matplotlib,
-h5py) happen inside those callables so that ``taplab --help`` stays fast.
+parser and sets ``func`` to a callable ``(args) -> int``. Heavy third-party imports (pyvista,
+matplotlib, h5py, scipy) happen inside the library functions so that ``taplab --help`` stays
+fast.
+
+The analysis commands are named here by string: the one place where workflow refers to
+analysis, so that workflow's modules import nothing of it. A listed module that cannot be
+imported is an error, never a command silently missing from ``taplab --help``.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ from collections.abc import Sequence
 
 from taplab.workflow.errors import TaplabError
 
-#: (module, one-line help) in the order ``taplab --help`` lists them.
+#: Command modules in the order ``taplab --help`` lists them.
 COMMANDS: tuple[str, ...] = (
     "taplab.workflow.cmd_run",
     "taplab.workflow.cmd_deck",
@@ -54,7 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
             mod = importlib.import_module(modname)
         except ModuleNotFoundError as exc:
             if exc.name == modname:
-                continue  # a subcommand not built yet
+                raise ImportError(f"taplab command module {modname} is listed in "
+                                  "taplab.workflow.cli.COMMANDS but does not exist") from exc
             raise
         mod.register(sub)
     return parser

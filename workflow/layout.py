@@ -39,9 +39,14 @@ STAGES = "stages"
 LOCK = "lock"
 
 
+def tap_name(tap: int) -> str:
+    """``TTTTTT``: the name of a per-tap group (a kept state, its contact analysis)."""
+    return f"{tap:06d}"
+
+
 def state_key(tap: int) -> str:
     """Name of the HDF5 group of the rest state after tap ``tap`` (0 = before any tap)."""
-    return f"states/{tap:06d}"
+    return f"states/{tap_name(tap)}"
 
 
 @dataclass(frozen=True)

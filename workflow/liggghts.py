@@ -68,6 +68,17 @@ def version(binary: str) -> str:
     return m.group(1)
 
 
+def version_in_log(log: Path) -> str | None:
+    """The version a LIGGGHTS log file's banner names, or ``None`` (no file, no banner)."""
+    try:
+        with open(log, errors="replace") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return None
+    m = _VERSION_RE.search(head)
+    return m.group(1) if m else None
+
+
 def find_binary(name: str | None = None) -> str:
     """The LIGGGHTS executable: ``name``, else ``$TAPLAB_LIGGGHTS``, else ``liggghts`` on PATH."""
     name = name or os.environ.get("TAPLAB_LIGGGHTS") or "liggghts"

@@ -7,7 +7,9 @@ finished and never recomputed. Because an uninterrupted run goes through exactly
 restart files as an interrupted and resumed one, the two give identical results on one rank.
 
 After each segment its kept states are parsed into ``states.h5``, and ``run.h5`` (links to the
-segments' states plus the per-tap table) and ``summary.json`` are rewritten atomically.
+segments' states plus the per-tap table) and ``summary.json`` are rewritten atomically
+(:mod:`taplab.workflow.derived`). A finished run whose ``run.h5`` or ``summary.json`` is missing
+or damaged gets them rebuilt from its segments, without LIGGGHTS.
 """
 
 from __future__ import annotations
@@ -20,18 +22,17 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from importlib.metadata import version as pkg_version
 from pathlib import Path
 from typing import Any
 
-from taplab.workflow import deck, diskspace, ingest, layout, liggghts, stagecache, store
+from taplab.workflow import deck, derived, diskspace, ingest, layout, liggghts, stagecache, store
+from taplab.workflow.derived import DONE, RECORD, read_record
 from taplab.workflow.errors import DataError
+from taplab.workflow.layout import SUMMARY
 from taplab.workflow.mesh import write_cell
 from taplab.workflow.packing import Window
 from taplab.workflow.protocol import Prepare, Protocol, TapStage
 from taplab.workflow.rundir import RunDir
-
-RECORD = "record.json"
 
 
 @dataclass
@@ -53,15 +54,6 @@ def file_digest(path: Path) -> dict[str, Any]:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return {"bytes": path.stat().st_size, "sha256": h.hexdigest()}
-
-
-def read_record(path: Path) -> dict[str, Any]:
-    """A segment's record; a damaged one is a :class:`DataError` saying how to recompute it."""
-    try:
-        return store.read_json(path)
-    except ValueError as exc:
-        raise DataError(f"{path} is damaged ({exc}): delete {path.parent} to recompute "
-                        "that segment") from None
 
 
 def check_restart(path: Path) -> None:
@@ -127,20 +119,29 @@ class Runner:
         self.geometry = deck.geometry(scene, proto.stages[0].insert_phi)
         self._new_segments = 0
         self._volume: float | None = None
-        self.records: list[dict[str, Any]] = []
-        self.initial: dict[str, Any] = {}
-        self.segments: list[Path] = []
-        self.timing = {"liggghts_s": 0.0, "ingest_s": 0.0, "wall_s": 0.0}
+        self.done = derived.Segments()
 
     # ------------------------------------------------------------------ public
     def run(self) -> dict[str, Any]:
-        """Run (or resume, or skip if finished) the whole protocol; return the summary."""
+        """Run (or resume, or skip if finished) the whole protocol; return the summary.
+
+        A finished run is answered from its summary without writing anything; if its
+        ``run.h5`` or ``summary.json`` is missing or damaged, those are rebuilt from the
+        segments first.
+        """
         self.rundir.prepare()
         with self.rundir.locked():
             store.sweep_stale(self.layout.root)
             old = self._read_summary()
-            if old and old.get("status") == "complete":
-                return old
+            if derived.finished(self.layout, self.proto):
+                broken = derived.damaged(self.layout)
+                if old is None or old.get("status") != "complete":
+                    broken.add(SUMMARY)  # killed between the last stage and its summary
+                if not broken:
+                    return old
+                rebuilt = derived.rebuild(self.layout, self.proto, broken,
+                                          self.launcher.version, self.launcher.np)
+                return rebuilt if SUMMARY in broken else old
             diskspace.check(self.proto, self.layout.root, self.options.keep_dumps)
             planned = sum(s.taps for s in self.proto.stages if isinstance(s, TapStage))
             progress = _Progress(planned, self.options.progress)
@@ -159,14 +160,14 @@ class Runner:
             sdir = self.layout.stage_dir(i, st.kind)
             key = self.proto.stage_hash(i)
             progress.stage(f"{i:02d} {st.kind}")
-            if not (sdir / "done").exists() and stagecache.fetch(cache, key, sdir):
+            if not (sdir / DONE).exists() and stagecache.fetch(cache, key, sdir):
                 progress.note(f"stage {i} ({st.kind}) reused from the stage cache ({key})")
             done = self._run_stage(i, st, sdir, taps_done, restart, progress)
             if done is None:
                 return False
             taps_done, restart = done
             sdir.mkdir(parents=True, exist_ok=True)  # a stage of 0 taps has no segment
-            (sdir / "done").write_text(key + "\n")
+            (sdir / DONE).write_text(key + "\n")
             stagecache.store(cache, key, sdir)
         return True
 
@@ -179,7 +180,6 @@ class Runner:
                 self.proto, self.launcher.np), i, st.kind, None, progress)
             if rec is None:
                 return None
-            self.initial = rec["taps"][0] if rec["taps"] else {}
             return taps_done, seg / "end.restart"
         assert isinstance(st, TapStage) and restart is not None
         targeted = st.kind == "compact" and st.target_phi is not None
@@ -219,7 +219,7 @@ class Runner:
         record_path = seg / RECORD
         if record_path.exists():
             rec = read_record(record_path)
-            self._absorb(seg, rec)
+            self.done.add(seg, rec, prepare=stage is None)
             progress.tap(len([t for t in rec["taps"] if t["index"] > 0]))
             return rec
         if self.options.max_segments is not None and \
@@ -248,7 +248,7 @@ class Runner:
                "restart": file_digest(seg / "end.restart")}
         store.write_json_atomic(record_path, rec)
         self._new_segments += 1
-        self._absorb(seg, rec)
+        self.done.add(seg, rec, prepare=stage is None)
         self._write_outputs("running")
         return rec
 
@@ -258,12 +258,6 @@ class Runner:
         if seg.exists():
             shutil.rmtree(seg)
         seg.mkdir(parents=True)
-
-    def _absorb(self, seg: Path, rec: dict[str, Any]) -> None:
-        self.segments.append(seg)
-        self.records.extend(t for t in rec["taps"] if t["index"] > 0)
-        self.timing["liggghts_s"] += rec["liggghts_s"]
-        self.timing["ingest_s"] += rec["ingest_s"]
 
     def _tap_record(self, mark: dict[str, float], kind: str, stage_index: int,
                     stage: TapStage | None, facts: dict[int, dict[str, Any]]) -> dict[str, Any]:
@@ -309,65 +303,8 @@ class Runner:
         return None
 
     def _write_outputs(self, status: str) -> dict[str, Any]:
-        import h5py
-        from taplab.workflow.results import taps_table
-
-        records = sorted({t["index"]: t for t in self.records}.values(),
-                         key=lambda t: t["index"])
-        summary = self._summary(status, records)
-        with store.atomic_path(self.layout.h5) as tmp, h5py.File(tmp, "w") as h5:
-            h5.attrs["taplab_version"] = summary["taplab_version"]
-            h5.attrs["liggghts_version"] = summary["liggghts_version"]
-            h5.attrs["run_hash"] = self.proto.run_hash()
-            h5.attrs["params_json"] = self.layout.params.read_text()
-            taps_table(h5.require_group("taps"), records)
-            states = h5.require_group("states")
-            for seg in dict.fromkeys(self.segments):
-                sh5 = seg / "states.h5"
-                if not sh5.exists():
-                    continue
-                rel = os.path.relpath(sh5, self.layout.root)
-                with h5py.File(sh5, "r") as src:
-                    for key in src.get("states", {}):
-                        states[key] = h5py.ExternalLink(rel, f"/states/{key}")
-        store.write_json_atomic(self.layout.summary, summary)
-        return summary
-
-    def _summary(self, status: str, records: list[dict[str, Any]]) -> dict[str, Any]:
-        scene = self.proto.scene
-        try:
-            tver = pkg_version("taplab")
-        except Exception:  # pragma: no cover
-            tver = "unknown"
-        stages = []
-        for i, st in enumerate(self.proto.stages):
-            mine = [t for t in records if t["stage_index"] == i]
-            entry: dict[str, Any] = {"index": i, "kind": st.kind, "taps": len(mine)}
-            if isinstance(st, TapStage):
-                entry.update(amplitude_m=st.amplitude_m,
-                             gamma=scene.vibration.gamma(st.amplitude_m))
-                if st.target_phi is not None:
-                    entry["target_phi"] = st.target_phi
-                    last = mine[-1]["phi_surface"] if mine else None
-                    entry["target_reached"] = bool(last is not None and last >= st.target_phi)
-            if mine:
-                entry["phi_surface_end"] = mine[-1]["phi_surface"]
-                entry["phi_bulk_end"] = mine[-1]["phi_bulk"]
-            stages.append(entry)
-        total = self.timing["liggghts_s"] + self.timing["ingest_s"]
-        return {
-            "protocol": self.proto.name, "run_hash": self.proto.run_hash(), "status": status,
-            "n_particles": scene.cell.count(scene.beads),
-            "wall_time_s": total, "liggghts_time_s": self.timing["liggghts_s"],
-            "workflow_time_s": self.timing["ingest_s"],
-            "liggghts_version": self.launcher.version, "taplab_version": tver,
-            "np": self.launcher.np, "timestep_s": self.dt,
-            "steps_per_period": self.steps_per_period,
-            "clock": "taps", "stages": stages,
-            "initial": {k: self.initial.get(k) for k in ("phi_surface", "phi_bulk", "phi_com",
-                                                          "wall_load_N", "kinetic_energy_J")},
-            "taps": records,
-        }
+        return derived.write_outputs(self.layout, self.proto, self.done, status,
+                                     self.launcher.version, self.launcher.np)
 
 
 def run(proto: Protocol, out: Path, options: RunOptions | None = None) -> dict[str, Any]:
