@@ -7,17 +7,14 @@ followed to ``t_w + t`` (matched by id), the rigid and affine motion is removed 
 slab formula gives ``g`` (:mod:`taplab.analysis.dws`). A stretched exponential is then
 fitted per ``t_w`` and a power law to ``tau(t_w)`` (:mod:`taplab.analysis.fits`).
 
-Run files follow :mod:`taplab.workflow.layout`. The lateral period of the box is read from a
-``box`` attribute ((3, 2) bounds) of the state, its ``particles`` group or the file root, or
-from ``params_json``; it can be given explicitly.
+The rest states and the tap table come from a run (``taplab.analysis.pipeline.fit`` reads
+them); this module works on arrays.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,173 +43,20 @@ class RestState:
     box: NDArray[np.float64] | None = None
 
 
-def _str(v: object) -> str:
-    return v.decode() if isinstance(v, bytes) else str(v)
-
-
-def read_taps(h5) -> dict[str, NDArray]:
-    """The per-tap table ``/taps`` as a dict of columns (group of datasets or a compound one)."""
-    if "taps" not in h5:
-        return {}
-    node = h5["taps"]
-    if hasattr(node, "keys"):
-        out = {}
-        for k in node:
-            a = node[k][()]
-            if a.dtype.kind in "OS":
-                a = np.array([_str(v) for v in a])
-            out[k] = a
-        return out
-    arr = node[()]
-    out = {}
-    for k in arr.dtype.names or ():
-        a = arr[k]
-        out[k] = np.array([_str(v) for v in a]) if a.dtype.kind in "OS" else a
-    return out
-
-
-def _box_from(attrs) -> NDArray | None:
-    if "box" in attrs:
-        b = np.asarray(attrs["box"], dtype=float)
-        if b.shape == (3, 2):
-            return b
-        if b.shape == (2, 3):
-            return b.T
-    if "box_lo" in attrs and "box_hi" in attrs:
-        return np.stack([np.asarray(attrs["box_lo"], float), np.asarray(attrs["box_hi"], float)],
-                        axis=1)
-    return None
-
-
-def _find(params: dict, key: str):
-    """First value stored under ``key`` anywhere in nested run parameters."""
-    stack = [params]
-    while stack:
-        d = stack.pop()
-        if not isinstance(d, dict):
-            continue
-        if key in d:
-            return d[key]
-        stack.extend(v for v in d.values() if isinstance(v, dict))
-    return None
-
-
-def lateral_geometry(params: dict) -> tuple[float | None, bool | None]:
-    """``(period_x, periodic_y)`` from the run parameters, ``None`` where not recorded.
-
-    The scene records its window (``cell.window_x_m``) and which walls exist
-    (``cell.walls``): a lateral direction without walls is periodic.
-    """
-    walls = _find(params, "walls")
-    lx = _find(params, "window_x_m")
-    px = None
-    if isinstance(lx, (int, float)) and lx > 0:
-        if walls is None or not any(str(w).startswith("x") for w in walls):
-            px = float(lx)
-    py = None if walls is None else not any(str(w).startswith("y") for w in walls)
-    return px, py
-
-
-def read_states(path: str | Path) -> tuple[list[RestState], dict[str, NDArray], dict]:
-    """Read every kept rest state, the tap table and the run parameters of ``run.h5``.
-
-    Raises
-    ------
-    DataError
-        When the file is not readable or a state lacks ``particles/id`` or ``position``.
-    """
-    import h5py
-
-    path = Path(path)
-    try:
-        h5 = h5py.File(path, "r")
-    except OSError as exc:
-        raise DataError(f"{path}: cannot open as HDF5 ({exc})") from None
-    states = []
-    with h5:
-        params = {}
-        if "params_json" in h5.attrs:
-            try:
-                params = json.loads(_str(h5.attrs["params_json"]))
-            except json.JSONDecodeError:
-                params = {}
-        root_box = _box_from(h5.attrs)
-        taps = read_taps(h5)
-        for key in sorted(h5.get("states", {})):
-            where = f"{path}: snapshot /states/{key}"
-            try:
-                grp = h5["states"][key]
-            except (KeyError, OSError) as exc:
-                # States may be external links into the stage folders; a moved or partial
-                # copy of the run breaks them.
-                link = h5["states"].get(key, getlink=True)
-                target = getattr(link, "filename", "?")
-                raise DataError(f"{where}: cannot open ({exc}); it links to {target}, "
-                                "relative to the run directory") from None
-            if "particles" not in grp:
-                raise DataError(f"{where}: no particles group")
-            pg = grp["particles"]
-            for need in ("id", "position"):
-                if need not in pg:
-                    raise DataError(f"{where}: particles/{need} missing")
-            ids = np.asarray(pg["id"][()], dtype=np.int64)
-            pos = np.asarray(pg["position"][()], dtype=float)
-            if pos.shape != (len(ids), 3):
-                raise DataError(f"{where}: position shape {pos.shape} for {len(ids)} ids")
-            rad = (np.asarray(pg["radius"][()], dtype=float) if "radius" in pg
-                   else np.full(len(ids), np.nan))
-            order = np.argsort(ids, kind="stable")
-            box = _box_from(grp.attrs)
-            if box is None:
-                box = _box_from(pg.attrs)
-            if box is None:
-                box = root_box
-            tap = int(grp.attrs.get("tap", int(key)))
-            states.append(RestState(tap, _str(grp.attrs.get("stage", "")), ids[order],
-                                    pos[order], rad[order], box))
-    states.sort(key=lambda s: s.tap)
-    return states, taps, params
-
-
-def _probing_stage(states: Sequence[RestState], taps: dict[str, NDArray]) -> str:
-    """The stage of gentle taps: the weakest amplitude among stages with kept states.
-
-    A protocol may end with a reset (strong taps) after the probing stage, so "the last
-    stage" is not it. Ties go to the stage with more kept states; without amplitudes in the
-    tap table, the stage with the most kept states.
-    """
-    if "stage" in taps and "index" in taps and len(taps["stage"]):
-        idx = np.asarray(taps["index"], dtype=np.int64)
-        names = np.asarray(taps["stage"]).astype(str)
-        stage_of = dict(zip(idx.tolist(), names.tolist(), strict=True))
-        kept: dict[str, int] = {}
-        for s in states:
-            name = stage_of.get(s.tap)
-            if name is not None:
-                kept[name] = kept.get(name, 0) + 1
-        if kept:
-            amp = {}
-            if "amplitude_m" in taps:
-                a = np.asarray(taps["amplitude_m"], dtype=float)
-                for name in kept:
-                    vals = a[names == name]
-                    vals = vals[np.isfinite(vals)]
-                    amp[name] = float(vals.min()) if vals.size else np.inf
-            return min(kept, key=lambda n: (amp.get(n, 0.0), -kept[n]))
-    counts: dict[str, int] = {}
-    for s in states:
-        counts[s.stage] = counts.get(s.stage, 0) + 1
-    return max(counts, key=lambda n: counts[n])
-
-
 def waiting_times(states: Sequence[RestState], taps: dict[str, NDArray], stage: str | None
                   ) -> tuple[str, list[tuple[int, RestState]]]:
-    """Pick the probing stage and give each of its rest states its ``t_w``.
+    """Give each rest state of the probing stage its ``t_w``.
 
     Parameters
     ----------
+    states
+        Kept rest states, sorted by tap.
+    taps
+        The per-tap table (columns ``index`` and ``stage``), empty if unknown.
     stage
-        Name of the probing (gentle) stage; default: the stage of the last kept state.
+        Name of the probing (gentle) stage
+        (:meth:`taplab.workflow.rundata.RunData.probing_stage`); ``None`` when the run has
+        none, which is refused.
 
     Returns
     -------
@@ -222,7 +66,8 @@ def waiting_times(states: Sequence[RestState], taps: dict[str, NDArray], stage: 
     if not states:
         raise InputError("run.states", 0, f">= {MIN_STATES} kept rest states")
     if stage is None:
-        stage = _probing_stage(states, taps)
+        raise InputError("fit.stage", None, "a probing stage: taps of amplitude > 0 with kept "
+                         "rest states")
     if "stage" in taps and "index" in taps and len(taps["index"]):
         idx = np.asarray(taps["index"], dtype=np.int64)
         in_stage = np.sort(idx[np.asarray(taps["stage"]) == stage])
@@ -336,32 +181,53 @@ def correlations(pairs: Sequence[tuple[int, RestState]], optics: dws.Optics,
     return {k: np.asarray(v) for k, v in rows.items()}
 
 
-def analyse(path: str | Path, optics: dws.Optics | None = None,
-            probe: dws.ProbeVolume | None = None, stage: str | None = None,
-            period_x: float | None = None, method: str = dws.GAUSSIAN,
-            periodic_y: bool | None = None, displacement_scale: float | str = 1.0
-            ) -> AgingResult:
-    """Synthetic MSDWS of a run: ``g(t_w, t)``, ``tau(t_w)``, ``alpha`` and ``beta``.
+def require_states(pairs: Sequence[tuple[int, RestState]], stage: str) -> None:
+    """Refuse a probing stage with fewer than :data:`MIN_STATES` kept rest states."""
+    if len(pairs) < MIN_STATES:
+        raise InputError(
+            "run.kept_rest_states", len(pairs),
+            f">= {MIN_STATES} in the probing stage {stage!r} (a stretched exponential needs "
+            f"{MIN_LAGS} lags per t_w and the power law {MIN_TW} values of t_w); rerun with "
+            f"more kept states")
+
+
+def lateral_period(pairs: Sequence[tuple[int, RestState]], given: float | None,
+                   recorded: float | None) -> float | None:
+    """The box length along x [m]: ``given``, else the first state's box, else ``recorded``.
+
+    ``None`` means x is not periodic (or its period is unknown): no unwrapping.
+    """
+    if given is not None:
+        return given
+    box = pairs[0][1].box if pairs else None
+    if box is not None:
+        return float(box[0, 1] - box[0, 0])
+    return recorded
+
+
+def analyse(pairs: Sequence[tuple[int, RestState]], stage: str,
+            optics: dws.Optics | None = None, probe: dws.ProbeVolume | None = None,
+            period_x: float | None = None, periodic_y: bool = False,
+            method: str = dws.GAUSSIAN, displacement_scale: float = 1.0) -> AgingResult:
+    """Synthetic MSDWS of the probing stage: ``g(t_w, t)``, ``tau(t_w)``, ``alpha``, ``beta``.
 
     Parameters
     ----------
-    path
-        ``run.h5`` of a run.
+    pairs
+        ``[(t_w, state)]`` of the probing stage (:func:`waiting_times`).
+    stage
+        Its name.
     optics, probe
         DWS parameters and probe slab (defaults of :mod:`taplab.analysis.dws`).
-    stage
-        The probing stage; default the stage of the last kept state.
     period_x
-        Lateral box length [m]; default from the file, else x is taken as non-periodic.
+        Lateral box length [m] (:func:`lateral_period`); ``None``: x is taken as walled.
+    periodic_y
+        Whether y is periodic too (a fully periodic window has no side walls).
     method
         ``"gaussian"`` or ``"sinc"``, see :func:`taplab.analysis.dws.decorrelation_variable`.
     displacement_scale
-        Factor on the relative displacements, or ``"hertz"`` for
-        :func:`taplab.analysis.dws.hertz_displacement_scale` of the run's softened and real
-        Young's moduli (``scene.beads.youngs_modulus_pa`` and ``youngs_modulus_real_pa``).
-    periodic_y
-        Whether y is periodic too (a fully periodic window has no side walls); default from
-        the run parameters, else walled as in the cell.
+        Factor on the relative displacements (see
+        :func:`taplab.analysis.dws.hertz_displacement_scale`).
 
     Raises
     ------
@@ -370,34 +236,11 @@ def analyse(path: str | Path, optics: dws.Optics | None = None,
     """
     optics = optics or dws.Optics()
     probe = probe or dws.ProbeVolume()
-    states, taps, params = read_states(path)
-    stage, pairs = waiting_times(states, taps, stage)
-    if len(pairs) < MIN_STATES:
-        raise InputError(
-            "run.kept_rest_states", len(pairs),
-            f">= {MIN_STATES} in the probing stage {stage!r} (a stretched exponential needs "
-            f"{MIN_LAGS} lags per t_w and the power law {MIN_TW} values of t_w); rerun with "
-            f"more kept states")
+    require_states(pairs, stage)
     messages = []
-    periodic_x = True
-    px_params, py_params = lateral_geometry(params)
-    if periodic_y is None:
-        periodic_y = bool(py_params) if py_params is not None else False
-    if period_x is None:
-        box = pairs[0][1].box
-        if box is not None:
-            period_x = float(box[0, 1] - box[0, 0])
-        else:
-            period_x = px_params
-        if period_x is None:
-            periodic_x = False
-            messages.append("no lateral box length found: x treated as walled (no unwrapping)")
-    if displacement_scale == "hertz":
-        e, e_real = _find(params, "youngs_modulus_pa"), _find(params, "youngs_modulus_real_pa")
-        if not (isinstance(e, (int, float)) and isinstance(e_real, (int, float))):
-            raise InputError("fit.displacement_scale", "hertz", "a run whose parameters record "
-                             "youngs_modulus_pa and youngs_modulus_real_pa, or a number")
-        displacement_scale = dws.hertz_displacement_scale(e, e_real)
+    periodic_x = period_x is not None
+    if not periodic_x:
+        messages.append("no lateral box length found: x treated as walled (no unwrapping)")
     displacement_scale = float(displacement_scale)
     rows = correlations(pairs, optics, probe, period_x if periodic_x else None, method,
                         periodic=(periodic_x, periodic_y), displacement_scale=displacement_scale)

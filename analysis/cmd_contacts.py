@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+import json
 import os
+import sys
 
+import numpy as np
+from taplab.analysis import contacts as C
+from taplab.analysis.contacts import Material
+from taplab.workflow.dumps import iter_local, read_custom
 from taplab.workflow.errors import InputError
+from taplab.workflow.store import jsonable as _jsonable
 
 HELP = "summarise the contacts of LIGGGHTS pair/wall dumps, snapshot by snapshot"
 
@@ -89,9 +96,6 @@ def summarise(path: str, keywords, kind: str, material, radius_of=None, particle
               n_particles: int | None = None, tolerance: float | None = None,
               history_size: int | None = 3):
     """Yield one summary dict per snapshot of a pair or wall dump."""
-    import numpy as np
-    from taplab.analysis import contacts as C
-    from taplab.workflow.dumps import iter_local
 
     tol = C.COULOMB_TOLERANCE if tolerance is None else tolerance
     for snap in iter_local(path, keywords, kind, history_size):
@@ -116,11 +120,6 @@ def summarise(path: str, keywords, kind: str, material, radius_of=None, particle
 
 def run(args) -> int:
     """Entry point of ``taplab contacts``."""
-    import json
-    import sys
-
-    from taplab.analysis.contacts import Material
-    from taplab.workflow.dumps import read_custom
 
     _check(args)
     material = Material(args.youngs_modulus, args.poisson, args.friction)
@@ -145,8 +144,6 @@ def run(args) -> int:
                 rows.append(row)
                 print(" ".join(_cell(fmt, row.get(key)) for key, fmt in TABLE))
     if args.json:
-        from taplab.workflow.store import _jsonable
-
         json.dump({"material": {"youngs_modulus_pa": args.youngs_modulus,
                                 "poisson_ratio": args.poisson, "friction": args.friction},
                    "snapshots": _jsonable(rows)}, sys.stdout, indent=2)

@@ -1,13 +1,17 @@
-"""``taplab model``: the mean-field trap model's yield frequency, Fig. 4 and aging exponents."""
+"""``taplab model``: the mean-field trap model's yield frequency, Fig. 4 and aging exponents.
+
+The work is :func:`taplab.analysis.pipeline.model.solve_model`; this module parses the
+options and prints.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
+from taplab.analysis.pipeline.model import ModelOptions, finite, solve_model
 from taplab.workflow.errors import InputError
 
 HELP = "solve the mean-field trap model: F(t), tau(t_w), the paper's Fig. 4"
@@ -68,94 +72,18 @@ def _parse_times(text: str) -> list[float]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``taplab model``; returns the exit code."""
-    import warnings
-
-    from taplab.analysis.trap import forms as trap_forms
-    from taplab.analysis.trap.model import AccuracyWarning, TrapModel
-    from taplab.workflow import store
-
-    times = _parse_times(args.times)
-    if not 0 < args.level < 1:
-        raise InputError("--level", args.level, "a fraction in (0, 1)")
-    messages: list[str] = []
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", AccuracyWarning)
-        model = TrapModel(args.dsigma, args.sigma0, args.mu, nodes=args.nodes, rtol=args.rtol)
-        sol = model.solve(times, args.clock)
-        out = sol.to_dict()
-        out["F_first_tap_exact"] = trap_forms.first_tap_yield(args.dsigma, args.sigma0, args.mu)
-        x = out["x"]
-        out["regime"] = "stationary (x > 1)" if x > 1 else "aging (x <= 1)"
-        if x > 1:
-            out["F_stationary_exact"] = trap_forms.stationary_yield(args.dsigma, args.sigma0,
-                                                                    args.mu)
-        if args.tau:
-            out["tau_level"] = args.level
-            out["tau"] = sol.tau(times, level=args.level).tolist()
-        if args.figure is not None:
-            out["figures"] = _figures(args, out)
-    messages = [str(w.message) for w in caught if issubclass(w.category, AccuracyWarning)]
-    out["warnings"] = messages
-    for m in messages:
+    opts = ModelOptions(dsigma=args.dsigma, sigma0=args.sigma0, mu=args.mu, clock=args.clock,
+                        times=_parse_times(args.times), tau=args.tau, level=args.level,
+                        nodes=args.nodes, rtol=args.rtol, out=args.out, h5=args.h5,
+                        figure=args.figure)
+    out = solve_model(opts)
+    for m in out["warnings"]:
         print(f"taplab model: warning: {m}", file=sys.stderr)
-    if args.out is not None:
-        store.write_json_atomic(args.out, out)
-    if args.h5 is not None:
-        _write_h5(args.h5, out)
     if args.json:
-        print(json.dumps(_finite(out)))
+        print(json.dumps(finite(out)))
     else:
         _print_table(out)
     return 0
-
-
-def _figures(args: argparse.Namespace, out: dict) -> dict:
-    from taplab.analysis.trap import figures as trap_figures
-    from taplab.workflow import store
-
-    d = args.figure
-    d.mkdir(parents=True, exist_ok=True)
-    fig4 = trap_figures.figure_distributions(d / "trap_fig4.png", args.dsigma, args.sigma0,
-                                             args.clock)
-    expo = trap_figures.figure_exponents(d / "trap_exponents.png", args.dsigma, args.sigma0,
-                                         level=args.level)
-    measured = {clock: trap_figures.measure_exponents(args.dsigma, args.sigma0, clock,
-                                                      (10.0, 1e4), (args.level,))
-                for clock in ("continuous", "taps")}
-    store.write_json_atomic(d / "trap_exponents.json", measured)
-    return {"fig4": str(fig4), "exponents": str(expo),
-            "exponents_json": str(d / "trap_exponents.json")}
-
-
-def _finite(obj):
-    """JSON has no inf or NaN (an unreachable tau is inf): write them as null."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def _write_h5(path: Path, out: dict) -> None:
-    import h5py
-    from taplab.workflow import store
-
-    # times are counted in taps (the model's time unit), F per tap: both dimensionless
-    with store.atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
-        g = h5.create_group("trap_model")
-        for key in ("clock", "forms", "regime"):
-            g.attrs[key] = out[key]
-        for key in ("dsigma", "sigma0", "mu", "x"):
-            g.attrs[key] = out[key]
-        store.put(g, "t", out["t"], "1", "time in taps (model time unit)")
-        store.put(g, "F", out["F"], "1", "yield frequency: fraction of contacts per tap")
-        store.put(g, "error_estimate", out["error_estimate"], "1",
-                  "relative difference of F between two quadrature resolutions")
-        if "tau" in out:
-            store.put(g, "tau", out["tau"], "1", f"taps until the not-yielded fraction falls "
-                      f"to {out['tau_level']:g}")
 
 
 def _print_table(out: dict) -> None:

@@ -1,4 +1,8 @@
-"""``taplab report RUN``: one self-contained HTML page of a run."""
+"""``taplab report RUN``: one self-contained HTML page of a run.
+
+The work is :func:`taplab.analysis.pipeline.report.write_report`; this module parses the
+options and prints.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from taplab.analysis.pipeline.report import write_report
 from taplab.workflow.errors import InputError
 
 
@@ -30,13 +35,11 @@ def register(subparsers: Any) -> None:
 
 def run_command(args: argparse.Namespace) -> int:
     """Carry out ``taplab report``; returns the exit code."""
-    from taplab.analysis import report
-
     if not args.run.is_dir():
         raise InputError("RUN", str(args.run), "an existing run directory")
     if not 16 <= args.scene_size <= 8192:
         raise InputError("--scene-size", args.scene_size, "16 <= pixels <= 8192")
-    out = report.write_report(args.run, args.out, scenes=not args.no_scenes,
+    out = write_report(args.run, args.out, scenes=not args.no_scenes,
                               size=(args.scene_size, args.scene_size))
     print(f"wrote {out}")
     return 0

@@ -11,6 +11,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from taplab.analysis.fits import stretched_exponential
+from taplab.analysis.model_compare import smoothed_F, wilson_interval
+from taplab.workflow.store import atomic_path
 
 PAPER_ALPHA = 0.8
 PAPER_BETA = 1.2
@@ -26,8 +29,6 @@ def _plt():
 
 
 def _save(fig, path: Path) -> Path:
-    from taplab.workflow.store import atomic_path
-
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=130, format="png", bbox_inches="tight")
@@ -43,7 +44,6 @@ def correlation_functions(res, path: Path, n_curves: int = 3) -> Path:
     res
         :class:`taplab.analysis.aging.AgingResult`.
     """
-    from taplab.analysis.fits import stretched_exponential
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 4))
@@ -171,7 +171,6 @@ def model_comparison(contacts, scores: Sequence, path: Path, exp_fit: dict | Non
     force_models
         ``{t_w: density on contacts.force_edges}`` from the model, if available.
     """
-    from taplab.analysis.model_compare import smoothed_F
 
     plt = _plt()
     has_forces = contacts.force_counts is not None and contacts.force_edges is not None
@@ -206,8 +205,6 @@ def model_comparison(contacts, scores: Sequence, path: Path, exp_fit: dict | Non
 
 
 def _omega_panel(ax, contacts, exp_fit):
-    from taplab.analysis.model_compare import wilson_interval
-
     om = contacts.omega
     lo, hi = wilson_interval(contacts.n_yielded, contacts.n_in_bin)
     u = contacts.depth / (contacts.mu * contacts.sigma0)

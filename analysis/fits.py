@@ -113,7 +113,8 @@ class FitResult:
         return out
 
 
-def _t_quantile(dof: int) -> float:
+def t_quantile(dof: int) -> float:
+    """Student-t quantile of the two-sided :data:`CONFIDENCE` interval with ``dof`` dof."""
     from scipy.stats import t as student
 
     return float(student.ppf(0.5 + CONFIDENCE / 2, max(dof, 1)))
@@ -135,7 +136,7 @@ def _finish(model: str, names: Sequence[str], f: Callable, x: NDArray, y: NDArra
     errors = np.sqrt(np.clip(np.diag(pcov), 0, None))
     if not np.all(np.isfinite(errors)):
         success, message = False, message or "parameters are not constrained by the data"
-    q = _t_quantile(dof)
+    q = t_quantile(dof)
     ci = {nm: (float(v - q * e), float(v + q * e)) for nm, v, e in zip(names, popt, errors,
                                                                          strict=True)}
     ss_tot = float(np.sum(w * (y - np.average(y, weights=w)) ** 2))
@@ -417,6 +418,6 @@ def weighted_mean(values: ArrayLike, errors: ArrayLike) -> dict[str, float]:
     external = (float(np.sqrt(np.sum(w * (v - m) ** 2) / ((len(v) - 1) * np.sum(w))))
                 if len(v) > 1 else 0.0)
     err = max(internal, external)
-    q = _t_quantile(len(v) - 1)
+    q = t_quantile(len(v) - 1)
     return {"value": m, "err": err, "ci95": [m - q * err, m + q * err],
             "spread": float(np.std(v, ddof=1)) if len(v) > 1 else 0.0, "n": len(v)}

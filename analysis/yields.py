@@ -1,4 +1,4 @@
-"""Yield events between two rest states, and the contact model's inputs measured on them.
+"""Yield events between two rest states: contacts lost, created and slid by a tap.
 
 Between the rest state before a tap and the one after it, every contact of the first state is
 either *lost* (gone after the tap), *slid* (still there, but its tangential spring changed by
@@ -50,9 +50,6 @@ from taplab.workflow.errors import DataError, InputError
 SLIP_TOLERANCE = 1e-2
 
 _ID_BITS = 32
-
-#: The fitted dsigma / <sigma_n> is kept within exp(+-LN_DS_BOUND).
-LN_DS_BOUND = 12.0
 
 
 @dataclass
@@ -111,30 +108,6 @@ class ContactState:
             raise DataError(f"contacts name particles {missing.tolist()} absent from the "
                             "particle table")
         return k
-
-
-def from_h5(group, period: np.ndarray | None = None) -> ContactState:
-    """Build a :class:`ContactState` from a ``/states/TTTTTT`` group of ``run.h5``."""
-    def cols(name):
-        if name not in group:
-            return None
-        return {k: np.asarray(v[()]) for k, v in group[name].items()}
-
-    p = cols("particles")
-    if p is None or not {"id", "position", "radius"} <= set(p):
-        raise DataError(f"{group.file.filename}: {group.name}/particles lacks id, position or "
-                        "radius")
-    pairs = cols("pairs")
-    if pairs is None:
-        raise DataError(f"{group.file.filename}: {group.name} has no pairs group")
-    box = None
-    for where in (group.attrs, group["particles"].attrs, group.file.attrs):
-        if "box" in where:
-            b = np.asarray(where["box"], float)
-            box = b if b.shape == (3, 2) else b.T if b.shape == (2, 3) else None
-            if box is not None:
-                break
-    return ContactState(p["id"], p["position"], p["radius"], pairs, cols("walls"), box, period)
 
 
 def pair_keys(pairs: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -275,9 +248,186 @@ def _weighted_least_squares(a, rhs: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.asarray(spsolve(ata, aw.T @ (w * rhs)))
 
 
+@dataclass
+class _Equations:
+    """Kinematic equations of the contacts common to both states (pairs first, then walls).
+
+    Each contact contributes three rows: its spring change minus the tangential relative
+    displacement of its contact points (``rhs``), against the rotations of its beads.
+    """
+
+    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]]  # (bead rows, radii, normals)
+    rhs: np.ndarray  # (m, 3) m
+    normals: np.ndarray  # (m, 3)
+    scale: np.ndarray  # (m,) spring length at the Coulomb limit, m
+    beads: tuple[tuple[np.ndarray, np.ndarray], ...]  # the two beads of each row block
+
+    @property
+    def n(self) -> int:
+        return len(self.rhs)
+
+
+@dataclass
+class _Matched:
+    """Which contacts of the state before are still there after the tap, pairs and walls."""
+
+    ib: np.ndarray  # common pairs: rows in the state before / after
+    ia: np.ndarray
+    sb: np.ndarray  # +-1: the order each state lists a pair's ids in (pair_keys)
+    sa: np.ndarray
+    lost_p: np.ndarray
+    created_p: np.ndarray
+    wb: np.ndarray | None  # common wall contacts (None without walls in both states)
+    wa: np.ndarray | None
+    lost_w: np.ndarray
+    created_w: np.ndarray
+
+
+def _match(before: ContactState, after: ContactState) -> _Matched:
+    """Pair and wall contacts matched between the two states by their keys."""
+    kb, sb = pair_keys(before.pairs)
+    ka, sa = pair_keys(after.pairs)
+    _, ib, ia = np.intersect1d(kb, ka, assume_unique=False, return_indices=True)
+    lost_p = np.ones(len(kb), bool)
+    lost_p[ib] = False
+    created_p = np.ones(len(ka), bool)
+    created_p[ia] = False
+    if before.walls is not None and after.walls is not None and before.n_walls \
+            and after.n_walls:
+        kwb, kwa = wall_keys(before.walls), wall_keys(after.walls)
+        _, wb, wa = np.intersect1d(kwb, kwa, return_indices=True)
+        lost_w = np.ones(len(kwb), bool)
+        lost_w[wb] = False
+        created_w = np.ones(len(kwa), bool)
+        created_w[wa] = False
+        return _Matched(ib, ia, sb, sa, lost_p, created_p, wb, wa, lost_w, created_w)
+    return _Matched(ib, ia, sb, sa, lost_p, created_p, None, None,
+                    np.ones(before.n_walls, bool), np.ones(after.n_walls, bool))
+
+
+def _equations(before: ContactState, after: ContactState, material: Material,
+               mt: _Matched) -> _Equations:
+    """The kinematic equations of the common contacts (see the module docstring)."""
+    period = _periods(before, after)
+    if not np.array_equal(before.particle_id, after.particle_id):
+        raise DataError("the two rest states hold different particles")
+    dx = after.position - before.position
+    finite = np.isfinite(period) & (period > 0)
+    dx[:, finite] -= period[finite] * np.rint(dx[:, finite] / period[finite])
+
+    # --- pair contacts, in the canonical (smaller id first) order
+    ib, ia, sb, sa = mt.ib, mt.ia, mt.sb, mt.sa
+    ida = np.minimum(before.pairs["id_i"][ib], before.pairs["id_j"][ib]).astype(np.int64)
+    idb = np.maximum(before.pairs["id_i"][ib], before.pairs["id_j"][ib]).astype(np.int64)
+    pi, pj = before.index_of(ida), before.index_of(idb)
+    branch = before.position[pj] - before.position[pi]
+    branch[:, finite] -= period[finite] * np.rint(branch[:, finite] / period[finite])
+    n = branch / np.linalg.norm(branch, axis=1)[:, None]
+    hist_b = np.asarray(before.pairs["history"], float)[ib, :3] * sb[ib, None]
+    hist_a = np.asarray(after.pairs["history"], float)[ia, :3] * sa[ia, None]
+    rel = dx[pi] - dx[pj]
+    rhs_p = (hist_a - hist_b) - (rel - np.sum(rel * n, 1)[:, None] * n)
+    scale_p = _spring_range(material, before.pairs, ib, before.radius[pi], before.radius[pj])
+
+    # --- wall contacts: the wall is back where it was, the particle's point moves
+    if mt.wb is not None:
+        wb, wa = mt.wb, mt.wa
+        pw = before.index_of(np.asarray(before.walls["id_particle"])[wb])
+        nw = np.asarray(before.walls["pos_contact"], float)[wb] - before.position[pw]
+        nw /= np.linalg.norm(nw, axis=1)[:, None]
+        dxw = dx[pw]
+        hw = (np.asarray(after.walls["history"], float)[wa, :3]
+              - np.asarray(before.walls["history"], float)[wb, :3])
+        rhs_w = hw - (dxw - np.sum(dxw * nw, 1)[:, None] * nw)
+        rw = before.radius[pw]
+        scale_w = _spring_range(material, before.walls, wb, rw, None)
+    else:
+        pw = np.empty(0, np.int64)
+        nw = np.empty((0, 3))
+        rhs_w = np.empty((0, 3))
+        rw = np.empty(0)
+        scale_w = np.empty(0)
+    return _Equations(
+        parts=[(pi, before.radius[pi], n), (pj, before.radius[pj], n), (pw, rw, nw)],
+        rhs=np.concatenate([rhs_p, rhs_w]), normals=np.concatenate([n, nw]),
+        scale=np.concatenate([scale_p, scale_w]), beads=((pi, pj), (pw, pw)))
+
+
+def _rotation_matrix(eq: _Equations, n_part: int):
+    """Sparse (3m, 3 n_part) matrix of the contact-point motion due to the bead rotations."""
+    from scipy import sparse
+
+    m_p = len(eq.parts[0][0])
+    rows, cols, vals = [], [], []
+    for c0, (part, rad, nn) in zip((0, 0, m_p), eq.parts, strict=True):
+        if len(part) == 0:
+            continue
+        mat3 = _cross_rows(nn) * rad[:, None, None]
+        rr = c0 + np.arange(len(part))
+        for r in range(3):
+            for c in range(3):
+                rows.append(3 * rr + r)
+                cols.append(3 * part + c)
+                vals.append(mat3[:, r, c])
+    return sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
+                                                     np.concatenate(cols))),
+                             shape=(3 * eq.n, 3 * n_part))
+
+
+def _fit_slips(eq: _Equations, a, tolerance: float, iterations: int
+               ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Rotations fitted by reweighted least squares; the slip of each contact.
+
+    Returns the slip (in units of the spring length at the Coulomb limit), the fitted
+    rotations (3 per bead) and the number of rounds.
+    """
+    # rows stay in metres: the noise of the kinematics (rounded positions, linearised
+    # rotations) is absolute, and weighting by 1/range would let grazing contacts rule
+    m = eq.n
+    rhs = eq.rhs.ravel()
+    weight = np.ones(m)
+    slid_now = None
+    done = 0
+    for done in range(1, iterations + 1):  # noqa: B007 - the count is reported
+        theta = _weighted_least_squares(a, rhs, np.repeat(weight, 3))
+        res = (rhs - a @ theta).reshape(m, 3)
+        res -= np.sum(res * eq.normals, 1)[:, None] * eq.normals
+        with np.errstate(invalid="ignore", divide="ignore"):
+            slip = np.linalg.norm(res, axis=1) / eq.scale
+        slip = np.where(np.isfinite(slip), slip, np.inf)
+        flags = slip >= tolerance
+        if slid_now is not None and np.array_equal(flags, slid_now):
+            break
+        slid_now = flags
+        # Cauchy weights: a slid contact barely pulls on the rotations of its beads, yet a
+        # bead whose every contact slid keeps a defined rotation (a hard cut would zero it)
+        weight = 1.0 / (1.0 + (slip / tolerance) ** 2)
+    return slip, theta, done
+
+
+def _uncertain(eq: _Equations, theta: np.ndarray, radius: np.ndarray, tolerance: float
+               ) -> tuple[np.ndarray, float]:
+    """Contacts whose verdict the linearised rotations make uncertain; the largest rotation.
+
+    The second order of a finite rotation, r theta^2 / 4 along the tangent plane, is what
+    the linear fit cannot represent: beyond the slip threshold the verdict is uncertain.
+    """
+    rot = np.linalg.norm(theta.reshape(len(radius), 3), axis=1)
+    worst = np.concatenate([np.maximum(radius[a_] * rot[a_] ** 2, radius[b_] * rot[b_] ** 2)
+                            for a_, b_ in eq.beads]) / 4.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        uncertain = worst / eq.scale >= tolerance
+    return uncertain, float(rot.max()) if len(rot) else 0.0
+
+
 def detect_yields(before: ContactState, after: ContactState, material: Material,
                   tolerance: float = SLIP_TOLERANCE, iterations: int = 12) -> YieldEvents:
     """Classify the contacts of two rest states into lost, created, slid and kept.
+
+    The steps: match the contacts of the two states by key, write the kinematic equation of
+    each common contact, fit the bead rotations, and call slid the contacts whose spring
+    change the fitted motion leaves unexplained by more than ``tolerance`` (module
+    docstring).
 
     Parameters
     ----------
@@ -293,138 +443,40 @@ def detect_yields(before: ContactState, after: ContactState, material: Material,
     """
     if not tolerance > 0:
         raise InputError("tolerance", tolerance, "> 0")
-    from scipy import sparse
-
-    kb, sb = pair_keys(before.pairs)
-    ka, sa = pair_keys(after.pairs)
-    _, ib, ia = np.intersect1d(kb, ka, assume_unique=False, return_indices=True)
-    npb, npa = len(kb), len(ka)
-    lost_p = np.ones(npb, bool)
-    lost_p[ib] = False
-    created_p = np.ones(npa, bool)
-    created_p[ia] = False
-
-    period = _periods(before, after)
-    if not np.array_equal(before.particle_id, after.particle_id):
-        raise DataError("the two rest states hold different particles")
-    dx = after.position - before.position
-    finite = np.isfinite(period) & (period > 0)
-    dx[:, finite] -= period[finite] * np.rint(dx[:, finite] / period[finite])
-
-    # --- equations of the common pair contacts, in the canonical (smaller id first) order
-    ida = np.minimum(before.pairs["id_i"][ib], before.pairs["id_j"][ib]).astype(np.int64)
-    idb = np.maximum(before.pairs["id_i"][ib], before.pairs["id_j"][ib]).astype(np.int64)
-    pi, pj = before.index_of(ida), before.index_of(idb)
-    branch = before.position[pj] - before.position[pi]
-    branch[:, finite] -= period[finite] * np.rint(branch[:, finite] / period[finite])
-    n = branch / np.linalg.norm(branch, axis=1)[:, None]
-    hist_b = np.asarray(before.pairs["history"], float)[ib, :3] * sb[ib, None]
-    hist_a = np.asarray(after.pairs["history"], float)[ia, :3] * sa[ia, None]
-    rel = dx[pi] - dx[pj]
-    rhs_p = (hist_a - hist_b) - (rel - np.sum(rel * n, 1)[:, None] * n)
-    scale_p = _spring_range(material, before.pairs, ib, before.radius[pi], before.radius[pj])
-    blocks = [(pi, before.radius[pi], n), (pj, before.radius[pj], n)]
-
-    # --- wall contacts: the wall is back where it was, the particle's point moves
-    wb = wa = None
-    if before.walls is not None and after.walls is not None and before.n_walls \
-            and after.n_walls:
-        kwb, kwa = wall_keys(before.walls), wall_keys(after.walls)
-        _, wb, wa = np.intersect1d(kwb, kwa, return_indices=True)
-        lost_w = np.ones(len(kwb), bool)
-        lost_w[wb] = False
-        created_w = np.ones(len(kwa), bool)
-        created_w[wa] = False
-        pw = before.index_of(np.asarray(before.walls["id_particle"])[wb])
-        nw = np.asarray(before.walls["pos_contact"], float)[wb] - before.position[pw]
-        nw /= np.linalg.norm(nw, axis=1)[:, None]
-        dxw = dx[pw]
-        hw = (np.asarray(after.walls["history"], float)[wa, :3]
-              - np.asarray(before.walls["history"], float)[wb, :3])
-        rhs_w = hw - (dxw - np.sum(dxw * nw, 1)[:, None] * nw)
-        rw = before.radius[pw]
-        scale_w = _spring_range(material, before.walls, wb, rw, None)
+    mt = _match(before, after)
+    eq = _equations(before, after, material, mt)
+    if eq.n:
+        a = _rotation_matrix(eq, len(before.particle_id))
+        slip, theta, done = _fit_slips(eq, a, tolerance, iterations)
+        uncertain, max_rotation = _uncertain(eq, theta, before.radius, tolerance)
     else:
-        lost_w = np.ones(before.n_walls, bool)
-        created_w = np.ones(after.n_walls, bool)
-        pw = np.empty(0, np.int64)
-        nw = np.empty((0, 3))
-        rhs_w = np.empty((0, 3))
-        rw = np.empty(0)
-        scale_w = np.empty(0)
+        slip, done = np.zeros(0), 0
+        uncertain, max_rotation = np.zeros(0, bool), 0.0
+    return _assemble(before, after, mt, slip, tolerance, done, uncertain, max_rotation)
 
-    m_p, m_w = len(ib), len(pw)
-    n_part = len(before.particle_id)
-    rows, cols, vals = [], [], []
-    for c0, (part, rad, nn) in ((0, blocks[0]), (0, blocks[1]), (m_p, (pw, rw, nw))):
-        if len(part) == 0:
-            continue
-        mat3 = _cross_rows(nn) * rad[:, None, None]
-        eq = c0 + np.arange(len(part))
-        for r in range(3):
-            for c in range(3):
-                rows.append(3 * eq + r)
-                cols.append(3 * part + c)
-                vals.append(mat3[:, r, c])
-    m = m_p + m_w
-    rhs = np.concatenate([rhs_p, rhs_w]).ravel()
-    normals = np.concatenate([n, nw])
-    scale = np.concatenate([scale_p, scale_w])
-    if m:
-        a = sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
-                                                     np.concatenate(cols))),
-                              shape=(3 * m, 3 * n_part))
-        # rows stay in metres: the noise of the kinematics (rounded positions, linearised
-        # rotations) is absolute, and weighting by 1/range would let grazing contacts rule
-        weight = np.ones(m)
-        slid_now = None
-        done = 0
-        for done in range(1, iterations + 1):  # noqa: B007 - the count is reported
-            theta = _weighted_least_squares(a, rhs, np.repeat(weight, 3))
-            res = (rhs - a @ theta).reshape(m, 3)
-            res -= np.sum(res * normals, 1)[:, None] * normals
-            with np.errstate(invalid="ignore", divide="ignore"):
-                slip = np.linalg.norm(res, axis=1) / scale
-            slip = np.where(np.isfinite(slip), slip, np.inf)
-            flags = slip >= tolerance
-            if slid_now is not None and np.array_equal(flags, slid_now):
-                break
-            slid_now = flags
-            # Cauchy weights: a slid contact barely pulls on the rotations of its beads, yet a
-            # bead whose every contact slid keeps a defined rotation (a hard cut would zero it)
-            weight = 1.0 / (1.0 + (slip / tolerance) ** 2)
-        # second order of a finite rotation, r theta^2 / 4 along the tangent plane, that the
-        # linear fit cannot represent: beyond the slip threshold the verdict is uncertain
-        rot = np.linalg.norm(theta.reshape(n_part, 3), axis=1)
-        r_all = before.radius
-        parts_of = [(pi, pj), (pw, pw)]
-        worst = np.concatenate([np.maximum(r_all[a_] * rot[a_] ** 2, r_all[b_] * rot[b_] ** 2)
-                                for a_, b_ in parts_of]) / 4.0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            uncertain = worst / scale >= tolerance
-        max_rotation = float(rot.max()) if len(rot) else 0.0
-    else:
-        slip = np.zeros(0)
-        done = 0
-        uncertain = np.zeros(0, bool)
-        max_rotation = 0.0
+
+def _assemble(before: ContactState, after: ContactState, mt: _Matched, slip: np.ndarray,
+              tolerance: float, done: int, uncertain: np.ndarray,
+              max_rotation: float) -> YieldEvents:
+    """The per-state masks of the events from the slips of the common contacts."""
     slid_flag = slip >= tolerance
-
-    # --- assemble per state
+    npb, npa = len(mt.lost_p), len(mt.created_p)
+    m_p = len(mt.ib)
     nb_tot, na_tot = npb + before.n_walls, npa + after.n_walls
     slid_before = np.zeros(nb_tot, bool)
     slid_after = np.zeros(na_tot, bool)
     slip_before = np.full(nb_tot, np.nan)
-    slid_before[ib] = slid_flag[:m_p]
-    slid_after[ia] = slid_flag[:m_p]
-    slip_before[ib] = slip[:m_p]
-    if m_w:
-        slid_before[npb + wb] = slid_flag[m_p:]
-        slid_after[npa + wa] = slid_flag[m_p:]
-        slip_before[npb + wb] = slip[m_p:]
+    slid_before[mt.ib] = slid_flag[:m_p]
+    slid_after[mt.ia] = slid_flag[:m_p]
+    slip_before[mt.ib] = slip[:m_p]
+    if mt.wb is not None and len(mt.wb):
+        slid_before[npb + mt.wb] = slid_flag[m_p:]
+        slid_after[npa + mt.wa] = slid_flag[m_p:]
+        slip_before[npb + mt.wb] = slip[m_p:]
     return YieldEvents(
         n_before=nb_tot, n_after=na_tot, n_pairs_before=npb, n_pairs_after=npa,
-        lost=np.concatenate([lost_p, lost_w]), created=np.concatenate([created_p, created_w]),
+        lost=np.concatenate([mt.lost_p, mt.lost_w]),
+        created=np.concatenate([mt.created_p, mt.created_w]),
         slid_before=slid_before, slid=slid_after, slip=slip_before, tolerance=tolerance,
         n_fit_iterations=done, n_uncertain=int(uncertain.sum()), max_rotation=max_rotation)
 
@@ -437,151 +489,3 @@ def _spring_range(material: Material, cols, rows, r1, r2) -> np.ndarray:
     fn = np.linalg.norm(np.asarray(cols["force_normal"], float)[rows], axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         return material.friction * fn / kt
-
-
-# --------------------------------------------------------------------------- model inputs
-
-
-def binomial_interval(k: np.ndarray, n: np.ndarray, confidence: float = 0.95
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """Clopper-Pearson (exact) interval of a binomial proportion k/n.
-
-    Exact rather than Wilson because the deep bins have k = 0 of a few contacts, where the
-    interval's upper end is the information.
-    """
-    from scipy.stats import beta
-
-    k = np.asarray(k, float)
-    n = np.asarray(n, float)
-    a = (1.0 - confidence) / 2.0
-    with np.errstate(invalid="ignore"):
-        lo = np.where(k > 0, beta.ppf(a, k, n - k + 1), 0.0)
-        hi = np.where(k < n, beta.ppf(1 - a, k + 1, n - k), 1.0)
-    lo = np.where(n > 0, lo, np.nan)
-    hi = np.where(n > 0, hi, np.nan)
-    return lo, hi
-
-
-@dataclass
-class OmegaY:
-    """Measured yield probability per trap-depth bin (depth in units of <sigma_n>).
-
-    ``dsigma`` and ``amplitude`` fit omega_y = A exp(-depth/dsigma) with A <= 1 free;
-    ``dsigma_paper`` fits the paper's form with A = 1.
-    """
-
-    edges: np.ndarray
-    n: np.ndarray
-    k: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-    dsigma: float
-    dsigma_stderr: float
-    amplitude: float
-    dsigma_paper: float = float("nan")
-
-    @property
-    def fraction(self) -> np.ndarray:
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return self.k / self.n
-
-    @property
-    def centres(self) -> np.ndarray:
-        return 0.5 * (self.edges[1:] + self.edges[:-1])
-
-
-def omega_y(depth: np.ndarray, yielded: np.ndarray, edges: np.ndarray | None = None,
-            confidence: float = 0.95) -> OmegaY:
-    """Fraction of contacts that yielded per trap-depth bin, and the model's fit.
-
-    The model says omega_y = A exp(-depth / dsigma), with A = 1 in the paper; both are fitted
-    by maximum binomial likelihood on the contacts themselves (not on the bins), so the bins
-    only serve the plot.
-
-    Parameters
-    ----------
-    depth
-        Trap depth of each contact before the tap, (mu sigma_n - sigma_t) / <sigma_n>.
-    yielded
-        Whether it yielded (lost or slid) in the tap.
-    edges
-        Depth bin edges; default 12 bins of equal counts.
-    """
-    from scipy.optimize import minimize, minimize_scalar
-
-    depth = np.asarray(depth, float)
-    yielded = np.asarray(yielded, bool)
-    ok = np.isfinite(depth)
-    depth, yielded = np.clip(depth[ok], 0.0, None), yielded[ok]
-    if edges is None:
-        edges = np.unique(np.quantile(depth, np.linspace(0, 1, 13))) if len(depth) else \
-            np.array([0.0, 1.0])
-        edges[-1] = np.nextafter(edges[-1], np.inf)
-    edges = np.asarray(edges, float)
-    which = np.digitize(depth, edges) - 1
-    inside = (which >= 0) & (which < len(edges) - 1)
-    n = np.bincount(which[inside], minlength=len(edges) - 1).astype(float)
-    k = np.bincount(which[inside], weights=yielded[inside].astype(float),
-                    minlength=len(edges) - 1)
-    lo, hi = binomial_interval(k, n, confidence)
-
-    def nll(par):
-        ln_a, ln_ds = par
-        p = np.clip(np.exp(min(ln_a, 0.0) - depth / np.exp(ln_ds)), 1e-300, 1 - 1e-12)
-        return -np.sum(np.where(yielded, np.log(p), np.log1p(-p)))
-
-    ds, ds_err, amp = float("nan"), float("nan"), float("nan")
-    ds1 = float("nan")
-    if yielded.any() and (~yielded).any():
-        # A <= 1 (a probability); ln dsigma is kept within e^{+-LN_DS_BOUND} of <sigma_n>, far
-        # beyond any resolvable value, so a tap that yields everything gives a finite bound
-        best = None
-        for start in (-3.0, -1.0, 1.0):
-            r = minimize(nll, x0=[np.log(max(yielded.mean(), 1e-6)), start], method="L-BFGS-B",
-                         bounds=[(-50.0, 0.0), (-LN_DS_BOUND, LN_DS_BOUND)])
-            if best is None or r.fun < best.fun:
-                best = r
-        ln_a, ln_ds = best.x
-        amp, ds = float(np.exp(ln_a)), float(np.exp(ln_ds))
-        ds_err = _stderr_ln_ds(nll, best.x) * ds
-        r1 = minimize_scalar(lambda x: nll((0.0, x)), bounds=(-LN_DS_BOUND, LN_DS_BOUND),
-                             method="bounded")
-        ds1 = float(np.exp(r1.x))
-    return OmegaY(edges, n, k, lo, hi, ds, ds_err, amp, ds1)
-
-
-def _stderr_ln_ds(nll, x) -> float:
-    """Standard error of ln dsigma from the numerical Hessian of the likelihood."""
-    from taplab.analysis.numerics import hessian
-
-    hess = hessian(nll, x)
-    try:
-        cov = np.linalg.inv(hess)
-    except np.linalg.LinAlgError:
-        return float("nan")
-    return float(np.sqrt(cov[1, 1])) if cov[1, 1] > 0 else float("nan")
-
-
-def p_rej(fn: np.ndarray, ft: np.ndarray, mean_fn: float, friction: float,
-          n_bins: int = 20) -> dict[str, np.ndarray]:
-    """Joint density of (sigma_n, sigma_t) / <sigma_n> of freshly renewed contacts.
-
-    Returns the edges, the 2-D density and the marginal densities, with the ratio
-    sigma_t / (mu sigma_n) whose uniformity on [0, 1] the paper assumes (Radjai et al.).
-    """
-    sn = np.asarray(fn, float) / mean_fn
-    st = np.asarray(ft, float) / mean_fn
-    en = np.linspace(0, 4, n_bins + 1)
-    et = np.linspace(0, 4 * friction, n_bins + 1)
-    h, _, _ = np.histogram2d(sn, st, bins=(en, et))
-    tot = max(len(sn), 1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = np.where(sn > 0, st / (friction * sn), np.nan)
-    rh, re = np.histogram(ratio[np.isfinite(ratio)], bins=np.linspace(0, 1.0 + 1e-3, 11))
-    return {
-        "edges_n": en, "edges_t": et,
-        "density": h / (tot * np.outer(np.diff(en), np.diff(et))),
-        "density_n": np.histogram(sn, en)[0] / (tot * np.diff(en)),
-        "ratio_edges": re, "ratio_density": rh / (tot * np.diff(re)),
-        "ratio": ratio, "n": np.array(len(sn)),
-    }

@@ -148,8 +148,8 @@ def observables(root: Path) -> dict:
     """phi, Z, the pooled f/<f> sample, F per gentle tap and median displacement per tap."""
     import h5py
     import numpy as np
-    from taplab.analysis.cmd_analyze import analyze_run
     from taplab.analysis.dws import relative_displacements
+    from taplab.analysis.pipeline.analyze import analyze_run
 
     analyze_run(root, figures=False)
     summary = json.loads((root / "summary.json").read_text())

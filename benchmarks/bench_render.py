@@ -22,8 +22,10 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-from taplab.analysis import cmd_render as cr
+from taplab.analysis import scene_render
 from taplab.analysis import scenes as sc
+from taplab.analysis.pipeline import render as cr
+from taplab.analysis.pipeline import runview as rv
 from taplab.workflow import store
 
 OUT = Path(__file__).parent / "out"
@@ -79,14 +81,14 @@ CASES = (("pile", "glyph"), ("pile", "imposter"), ("forces", "auto"), ("sliding"
          ("displacement", "auto"))
 
 
-def time_frame(run: cr.RunView, scene: str, beads: str, size: tuple[int, int]) -> dict:
+def time_frame(run: rv.RunView, scene: str, beads: str, size: tuple[int, int]) -> dict:
     opts = cr.RenderOptions(scene, bead_style=beads, size=size)
     t0 = time.perf_counter()
     frame, spec = cr.prepare(run, 1, opts)
     t1 = time.perf_counter()
-    plotter = sc.offscreen_plotter(size)
+    plotter = scene_render.offscreen_plotter(size)
     try:
-        stats = sc.draw(plotter, frame, spec)
+        stats = scene_render.draw(plotter, frame, spec)
         t2 = time.perf_counter()
         img = plotter.screenshot(return_img=True)
         t3 = time.perf_counter()
@@ -105,7 +107,7 @@ def main() -> int:
     ap.add_argument("--size", type=int, default=800, help="frame width and height, pixels")
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
-    ok, why = sc.can_render()
+    ok, why = scene_render.can_render()
     if not ok:
         print(f"cannot render off-screen here: {why}", file=sys.stderr)
         return 1
@@ -114,11 +116,11 @@ def main() -> int:
         for target in sizes:
             root = Path(tmp) / f"run{target}"
             n = write_synthetic_run(root, target)
-            with cr.RunView(root) as run:
+            with rv.RunView(root) as run:
                 # The run-wide scales are computed once per run, then read from their cache.
                 t0 = time.perf_counter()
-                cr.colour_ranges(run, "force")
-                cr.colour_ranges(run, "displacement")
+                rv.colour_ranges(run, "force")
+                rv.colour_ranges(run, "displacement")
                 scan = (time.perf_counter() - t0) / len(run.taps())
                 print(f"{n:>7d} run-wide scales: {scan:.3f} s per kept state, once per run",
                       flush=True)

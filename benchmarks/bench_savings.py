@@ -146,7 +146,7 @@ def bench_dumps(args, work: Path, cache: Path) -> list[dict]:
 
 
 def bench_overhead(args, work: Path) -> list[dict]:
-    from taplab.analysis.cmd_analyze import analyze_run
+    from taplab.analysis.pipeline.analyze import analyze_run
     from taplab.workflow import protocol
 
     proto = protocol.read("default")

@@ -60,7 +60,7 @@ def health(root: Path) -> dict:
     """Largest overlap / radius over kept states, final phi, final KE / (N m g' d), mean F."""
     import h5py
     import numpy as np
-    from taplab.analysis.cmd_analyze import analyze_run
+    from taplab.analysis.pipeline.analyze import analyze_run
 
     summary = json.loads((root / "summary.json").read_text())
     params = json.loads((root / "params.json").read_text())

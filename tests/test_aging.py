@@ -6,6 +6,7 @@ import h5py
 import numpy as np
 import pytest
 from taplab.analysis import aging, dws, fits
+from taplab.analysis.pipeline.fit import analyse_aging
 from taplab.workflow.errors import InputError
 
 D = 45e-6
@@ -53,7 +54,7 @@ def test_rigid_motion_of_the_whole_pack_gives_g_one(tmp_path):
     states = {t: (x0 - x0.mean(0)) @ np.linalg.matrix_power(rot, k).T + x0.mean(0)
               + [3e-7 * k, 0.0, -1e-8 * k] for k, t in enumerate(taps)}
     _write_run(tmp_path / "run.h5", states)
-    res = aging.analyse(tmp_path / "run.h5")
+    res = analyse_aging(tmp_path)
     # Rigid motion is removed exactly by the affine fit: g = 1 to round-off (positions
     # ~1e-3 m give residuals ~1e-19 m, X ~ 1e-24).
     assert res.g.size == len(taps) * (len(taps) - 1) // 2
@@ -77,7 +78,7 @@ def test_logarithmic_aging_gives_tau_proportional_to_tw(tmp_path):
         M_prev = M
         states[n_pre + tw] = x
     _write_run(tmp_path / "run.h5", states, n_pre=n_pre)
-    res = aging.analyse(tmp_path / "run.h5")
+    res = analyse_aging(tmp_path)
     assert res.stage == "gentle"
     assert sorted(set(res.tw.tolist())) == tws[:-1]
     # The probe holds ~6000 * 6/30 * (4/8) = 600 beads: the msd is sampled to ~3 %, and g
@@ -123,7 +124,7 @@ def test_too_few_states_says_how_many_are_needed(tmp_path):
     x0 = _lattice_pack(n=500)
     _write_run(tmp_path / "run.h5", {5: x0, 6: x0, 7: x0, 9: x0})
     with pytest.raises(InputError, match=f">= {aging.MIN_STATES}") as err:
-        aging.analyse(tmp_path / "run.h5")
+        analyse_aging(tmp_path)
     assert "kept_rest_states" in str(err.value) and "= 4" in str(err.value)
 
 
@@ -131,7 +132,7 @@ def test_unknown_stage_lists_the_known_ones(tmp_path):
     x0 = _lattice_pack(n=500)
     _write_run(tmp_path / "run.h5", {t: x0 for t in range(5, 12)})
     with pytest.raises(InputError, match="compact"):
-        aging.analyse(tmp_path / "run.h5", stage="nope")
+        analyse_aging(tmp_path, stage="nope")
 
 
 def _aging_member(root, n_pre, c, seed):
@@ -189,13 +190,16 @@ def test_cli_fit_too_few_states_exits_2(tmp_path, capsys):
 @pytest.mark.liggghts
 def test_real_tiny_run_gentle_taps(tiny_run, capsys):
     """The shipped tiny protocol through LIGGGHTS: probe, unwrapping and the CLI's refusal."""
+    from taplab.analysis.pipeline.readers import rest_states
     from taplab.workflow.cli import main
+    from taplab.workflow.rundata import RunData
 
-    states, taps, params = aging.read_states(tiny_run / "run.h5")
-    stage, pairs = aging.waiting_times(states, taps, None)
+    with RunData(tiny_run) as run:
+        states, taps, probing = rest_states(run), run.taps, run.probing_stage()
+        period, periodic_y = run.window_size()[0], run.periodic()[1]
+    stage, pairs = aging.waiting_times(states, taps, probing)
     # The weakest-amplitude stage is the probing one, even though a reset stage follows it.
     assert stage == "gentle" and pairs[0][0] == 0
-    period, periodic_y = aging.lateral_geometry(params)
     assert period == pytest.approx(5 * 45e-6) and periodic_y is False
     rows = aging.correlations(pairs, dws.Optics(), dws.ProbeVolume(), period)
     assert np.all((rows["g"] >= 0) & (rows["g"] <= 1))
@@ -212,7 +216,7 @@ def test_real_tiny_run_gentle_taps(tiny_run, capsys):
 
 
 def test_sweep_members_are_ordered_by_value(tmp_path):
-    from taplab.analysis import sweeps
+    from taplab.workflow import sweeps
 
     for name in ("taps=40", "taps=5", "taps=120", "notes"):
         (tmp_path / name).mkdir()
@@ -265,12 +269,12 @@ def test_cli_fit_of_a_sweep_fits_every_member_and_draws_them_together(tmp_path, 
 
 
 def test_tau_at_a_common_waiting_time_interpolates_a_power_law_exactly():
-    from taplab.analysis.fit_sweep import _tau_at
+    from taplab.analysis.pipeline.fit_sweep import tau_at
 
     tab = {"t_w": [0, 1, 4, 16, 64], "tau": [3.0] + [2 * t**1.2 for t in (1, 4, 16, 64)]}
-    assert _tau_at(tab, 10) == pytest.approx(2 * 10**1.2, rel=1e-12)
-    assert _tau_at(tab, 100) is None  # no extrapolation beyond the measured t_w
-    assert _tau_at({"t_w": [0], "tau": [3.0]}, 10) is None  # t_w = 0 has no place on log axes
+    assert tau_at(tab, 10) == pytest.approx(2 * 10**1.2, rel=1e-12)
+    assert tau_at(tab, 100) is None  # no extrapolation beyond the measured t_w
+    assert tau_at({"t_w": [0], "tau": [3.0]}, 10) is None  # t_w = 0 has no place on log axes
 
 
 def test_analyze_of_a_sweep_tries_every_member_and_fails_at_the_end(tmp_path, capsys):

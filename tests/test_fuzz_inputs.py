@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
-from taplab.workflow import cmd_run, diskspace, protocol, render_all, store
+from taplab.workflow import diskspace, protocol, render_all, runner, store
 from taplab.workflow.cli import main
 from taplab.workflow.errors import InputError
 
@@ -145,10 +145,10 @@ def _check_refusal(err: InputError) -> None:
 def _check_accepted(found: list) -> None:
     for label, proto in found:
         # the run directory is runs/NAME-HASH[/LABEL]: it must be a usable path
-        out = Path("/nonexistent") / cmd_run.default_out(proto.name, [proto.run_hash()])
+        out = Path("/nonexistent") / runner.default_out(proto.name, [proto.run_hash()])
         assert not (out / label).exists() and "/" not in label
         # what a run does with an accepted protocol before LIGGGHTS starts must work
-        json.dumps(store._jsonable(proto.as_dict()), allow_nan=False)
+        json.dumps(store.jsonable(proto.as_dict()), allow_nan=False)
         assert len(proto.run_hash()) == 16
         files = render_all.render(proto)
         assert "cell.stl" in files

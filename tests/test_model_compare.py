@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy import special
 from taplab.analysis import model_compare as mc
+from taplab.analysis import model_runs as mr
 from taplab.workflow.errors import InputError
 
 trap_model = pytest.importorskip("taplab.analysis.trap.model")
@@ -23,7 +24,7 @@ def test_dsigma_recovered_from_binomial_yields():
     tw = np.arange(150.0)
     F = rng.binomial(n_c, _paper_F(x, tw)) / n_c
     c = mc.DEMContacts(tw=tw, F=F, n_contacts=np.full(tw.size, n_c), sigma0=2e-4, mu=0.5)
-    s = mc.fit_paper_model(c)
+    s = mr.fit_paper_model(c)
     lo, hi = s.params["dsigma_over_sigma0_ci95"]
     # 150 taps with 1-3 % binomial noise each pin x to ~1 %: 5 % is several sigma, and the
     # 95 % interval must hold the truth. Deviance/dof of the true model: 1 +- 0.12
@@ -48,7 +49,7 @@ def test_parameter_free_prediction_reproduces_the_model_from_its_own_tables():
     c = mc.DEMContacts(tw=tw, F=_paper_F(x, tw), n_contacts=np.full(tw.size, 1e5),
                        sigma0=1.0, mu=1.0, depth_edges=edges, n_in_bin=n_bin,
                        n_yielded=n_bin * np.exp(-u / x), rho_rej=rho)
-    s = mc.predict_parameter_free(c)
+    s = mr.predict_parameter_free(c)
     # 80 geometric bins resolve the log-singular E1 near u = 0; the mass beyond u = 5
     # (1e-4) never yields within 100 taps. Seen: 0.4 % worst error; 1.5 % bounds the binning
     # (the error halves from 80 to 100 bins, so it is the binning, not the solver).
@@ -101,7 +102,7 @@ def test_tau_proportional_to_inverse_F_detected():
 def test_time_scale_needs_continuous_clock():
     c = mc.DEMContacts(tw=np.arange(5.0), F=np.full(5, 0.1), n_contacts=np.full(5, 100.0))
     with pytest.raises(InputError, match="continuous"):
-        mc.fit_paper_model(c, clock="taps", fit_time_scale=True)
+        mr.fit_paper_model(c, clock="taps", fit_time_scale=True)
 
 
 def test_wilson_interval_contains_zero_count():
@@ -115,6 +116,6 @@ def test_model_exponents_show_full_aging_at_the_papers_dsigma():
     # The paper: at dsigma = sigma0/20 the time between events grows linearly with t_w. In
     # Bouchaud's trap model tau ~ t_w exactly for x < 1, up to the 1/ln(tau) factor of this
     # rejuvenated law, which tilts the exponent by a few percent over 3 decades (seen: 1.06).
-    r = mc.model_exponents(0.05, tws=(10, 100, 1000, 10000), n_lags=25)
+    r = mr.model_exponents(0.05, tws=(10, 100, 1000, 10000), n_lags=25)
     assert 0.95 < r["beta"] < 1.15
     assert 0 < r["alpha_mean"] < 1  # a broad trap spectrum: stretched, not simple, decay

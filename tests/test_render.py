@@ -12,10 +12,13 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from taplab.analysis import cmd_render as cr
+from taplab.analysis import scene_render
 from taplab.analysis import scenes as sc
+from taplab.analysis.pipeline import render as cr
+from taplab.analysis.pipeline import runview as rv
 from taplab.workflow import store
 from taplab.workflow.cli import main
+from taplab.workflow.errors import InputError
 
 RADIUS = 22.5e-6  # m, a 45 µm bead
 REF_DIR = Path(__file__).parent / "data" / "render_ref"
@@ -122,7 +125,7 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def render_ok() -> None:
-    ok, why = sc.can_render()
+    ok, why = scene_render.can_render()
     if not ok:
         pytest.skip(f"no off-screen OpenGL context on this machine: {why}")
 
@@ -203,7 +206,7 @@ def test_colour_range_of_a_flat_field_is_padded() -> None:
 def test_cell_box_follows_params_and_lists_the_walls(run_dir: Path) -> None:
     params = store.read_json(run_dir / "params.json")
     cell = params["scene"]["cell"]
-    with cr.RunView(run_dir) as run:
+    with rv.RunView(run_dir) as run:
         box = run.box()
     assert box.lo[:2] == (0.0, 0.0)
     np.testing.assert_allclose(box.hi, [cell["window_x_m"], cell["window_y_m"],
@@ -215,16 +218,16 @@ def test_cell_box_follows_params_and_lists_the_walls(run_dir: Path) -> None:
 def test_force_scale_is_fixed_over_the_run_and_cached(run_dir: Path) -> None:
     with h5py.File(run_dir / "run.h5") as h5:
         taps = sorted(int(k) for k in h5["states"])
-        per_tap = [np.percentile(_pairs_fn(h5, t), cr.SCALE_PERCENTILE["force"]) for t in taps]
+        per_tap = [np.percentile(_pairs_fn(h5, t), rv.SCALE_PERCENTILE["force"]) for t in taps]
         mean = np.mean(np.concatenate([_pairs_fn(h5, t) for t in taps]))
-    with cr.RunView(run_dir) as run:
-        rng = cr.colour_ranges(run, "force")
+    with rv.RunView(run_dir) as run:
+        rng = rv.colour_ranges(run, "force")
         # The same numbers from the same float64 data: only summation order differs.
         assert rng["hi"] == pytest.approx(max(per_tap), rel=1e-12)
         assert rng["mean"] == pytest.approx(mean, rel=1e-12)
         # Per-tap scales differ by tens of percent; one run-wide scale is the point.
         assert max(per_tap) / min(per_tap) > 1.01
-        cache = json.loads((run.scene_dir / cr.RANGES_FILE).read_text())
+        cache = json.loads((run.scene_dir / rv.RANGES_FILE).read_text())
         assert cache["force"]["hi"] == pytest.approx(rng["hi"], rel=1e-15)
         for tap in taps:
             _, spec = cr.prepare(run, tap, cr.RenderOptions("forces"))
@@ -236,9 +239,9 @@ def test_displacement_matches_beads_by_id_and_removes_the_affine_part(run_dir: P
         a, b = h5["states/000002/particles"], h5["states/000005/particles"]
         assert (a["id"][()] == b["id"][()]).all()
         lab = b["position"][()] - a["position"][()]
-    with cr.RunView(run_dir) as run:
-        u_lab = cr.displacement(run, 5, 2, affine=True)
-        u_rel = cr.displacement(run, 5, 2)
+    with rv.RunView(run_dir) as run:
+        u_lab = rv.displacement(run, 5, 2, affine=True)
+        u_rel = rv.displacement(run, 5, 2)
     # Same float64 subtraction: exact up to round-off of 1e-4 m coordinates.
     np.testing.assert_allclose(u_lab, lab, atol=1e-18)
     # The synthetic pile compacts by 1e-4 strain per tap along z over 3 taps: ~1e-4 x 3 x
@@ -253,12 +256,12 @@ def test_displacement_matches_beads_by_id_and_removes_the_affine_part(run_dir: P
 
 def test_tap_ranges_pick_kept_states_only() -> None:
     kept = [0, 1, 2, 5, 10, 20]
-    assert cr._tap_range("all", kept) == kept
-    assert cr._tap_range("1:10", kept) == [1, 2, 5, 10]
-    assert cr._tap_range("0:20:2", kept) == [0, 2, 10]
-    assert cr._tap_range(":2", kept) == [0, 1, 2]
-    with pytest.raises(cr.InputError, match="--taps"):
-        cr._tap_range("30:40", kept)
+    assert cr.tap_range("all", kept) == kept
+    assert cr.tap_range("1:10", kept) == [1, 2, 5, 10]
+    assert cr.tap_range("0:20:2", kept) == [0, 2, 10]
+    assert cr.tap_range(":2", kept) == [0, 1, 2]
+    with pytest.raises(InputError, match="--taps"):
+        cr.tap_range("30:40", kept)
 
 
 def test_bad_input_names_field_value_and_allowed(run_dir: Path,
@@ -278,7 +281,7 @@ def test_vtk_export_round_trips_through_meshio_and_pyvista(run_dir: Path,
     import meshio
     import pyvista as pv
 
-    with cr.RunView(run_dir) as run:
+    with rv.RunView(run_dir) as run:
         files = cr.export_vtk(run, [0, 5], tmp_path)
     assert {f.name for f in files} >= {"beads_000005.vtu", "contacts_000005.vtp", "cell.vtp",
                                        "beads.pvd", "contacts.pvd", "units.json"}
@@ -321,9 +324,9 @@ def test_every_scene_renders_a_non_blank_image(run_dir: Path, render_ok: None,
                                                scene: str, tmp_path: Path) -> None:
     from PIL import Image
 
-    with cr.RunView(run_dir) as run:
+    with rv.RunView(run_dir) as run:
         frame, spec = cr.prepare(run, 5, cr.RenderOptions(scene, size=(240, 240)))
-    stats = sc.render_png(frame, spec, tmp_path / "f.png", (240, 240))
+    stats = scene_render.render_png(frame, spec, tmp_path / "f.png", (240, 240))
     img = np.asarray(Image.open(tmp_path / "f.png").convert("RGB"))
     assert img.shape == (240, 240, 3)
     _not_blank(img)
@@ -337,14 +340,14 @@ def test_colour_bar_and_mapper_carry_the_run_range_not_the_frame_range(
         run_dir: Path, render_ok: None) -> None:
     import pyvista as pv
 
-    with cr.RunView(run_dir) as run:
-        run_hi = cr.colour_ranges(run, "force")["hi"]
+    with rv.RunView(run_dir) as run:
+        run_hi = rv.colour_ranges(run, "force")["hi"]
         for tap in (1, 5):
             frame, spec = cr.prepare(run, tap, cr.RenderOptions("forces", min_force=0.0))
-            frame_hi = np.percentile(frame.force_n, cr.SCALE_PERCENTILE["force"])
-            plotter = sc.offscreen_plotter((120, 120))
+            frame_hi = np.percentile(frame.force_n, rv.SCALE_PERCENTILE["force"])
+            plotter = scene_render.offscreen_plotter((120, 120))
             try:
-                sc.draw(plotter, frame, spec)
+                scene_render.draw(plotter, frame, spec)
                 bars = list(plotter.scalar_bars.values())
                 assert len(bars) == 1
                 lut_range = bars[0].GetLookupTable().GetRange()
@@ -368,12 +371,12 @@ def test_colour_bar_and_mapper_carry_the_run_range_not_the_frame_range(
 
 @pytest.mark.render
 def test_imposters_and_glyphs_cover_the_same_pixels(run_dir: Path, render_ok: None) -> None:
-    with cr.RunView(run_dir) as run:
+    with rv.RunView(run_dir) as run:
         frame, spec = cr.prepare(run, 5, cr.RenderOptions("pile", clip_axis=None))
     masks = []
     for style in ("glyph", "imposter"):
         spec.bead_style = style
-        img = sc.render_image(frame, spec, (200, 200))
+        img = scene_render.render_image(frame, spec, (200, 200))
         masks.append(np.asarray(img, float).mean(axis=2) < 200)
     # Both draw spheres of the true radius: silhouettes agree except along the rim, where
     # the 12-sided glyph polygon and the exact imposter differ by about a pixel (measured
@@ -382,7 +385,7 @@ def test_imposters_and_glyphs_cover_the_same_pixels(run_dir: Path, render_ok: No
     assert (masks[0] != masks[1]).mean() < 0.03
 
 
-def _reference_frame() -> tuple[sc.Frame, sc.SceneSpec]:
+def reference_frame() -> tuple[sc.Frame, sc.SceneSpec]:
     """Deterministic 3 x 2 x 3 lattice of beads coloured by height: no random numbers."""
     g = np.stack(np.meshgrid(np.arange(3), np.arange(2), np.arange(3), indexing="ij"),
                  axis=-1).reshape(-1, 3)
@@ -403,8 +406,8 @@ REF_PNG = REF_DIR / "pile_lattice_160.png"
 def test_reference_image(render_ok: None) -> None:
     from PIL import Image
 
-    frame, spec = _reference_frame()
-    img = sc.render_image(frame, spec, (160, 160)).astype(float)
+    frame, spec = reference_frame()
+    img = scene_render.render_image(frame, spec, (160, 160)).astype(float)
     ref = np.asarray(Image.open(REF_PNG).convert("RGB"), dtype=float)
     assert img.shape == ref.shape
     diff = np.abs(img - ref).max(axis=2)
@@ -458,13 +461,13 @@ def real_run(tiny_run: Path, tmp_path: Path) -> Path:
 @pytest.mark.liggghts
 @pytest.mark.render
 def test_real_run_contacts_scenes_vtk_and_report(real_run: Path, render_ok: None) -> None:
-    from taplab.analysis import report
+    from taplab.analysis.pipeline import report
 
-    with cr.RunView(real_run) as run:
+    with rv.RunView(real_run) as run:
         taps = run.taps()
         last = taps[-1]
         box = run.box()
-        p0, p1, fn = cr._contacts(run, last)
+        p0, p1, fn = rv.contact_segments(run, last)
         n_pairs = len(run.read(last, "pairs", "id_i"))
         rmax = float(run.read(last, "particles", "radius").max())
         # Touching beads: a contact is at most two radii long once the far bead of a contact
@@ -476,12 +479,12 @@ def test_real_run_contacts_scenes_vtk_and_report(real_run: Path, render_ok: None
         assert (fn > 0).all()
         # Affine part removed: no net drift left (least squares makes the mean residual vanish
         # to round-off, ~1e-12 of the rms).
-        u = cr.displacement(run, taps[-2], taps[-3])
+        u = rv.displacement(run, taps[-2], taps[-3])
         assert np.linalg.norm(u.mean(axis=0)) < 1e-9 * np.sqrt(np.mean(u ** 2))
         assert "x_lo" not in box.walls and "y_lo" in box.walls  # tiny: periodic in x only
         for scene in sc.SCENES:
             frame, spec = cr.prepare(run, last, cr.RenderOptions(scene, size=(200, 200)))
-            _not_blank(sc.render_image(frame, spec, (200, 200)))
+            _not_blank(scene_render.render_image(frame, spec, (200, 200)))
         files = cr.export_vtk(run, [last], real_run / "vtk")
     import meshio
 

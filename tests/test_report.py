@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from taplab.analysis import report
-from taplab.analysis import scenes as sc
+from taplab.analysis import scene_render
+from taplab.analysis.pipeline import report
 from taplab.workflow.cli import main
 from test_render import make_synthetic_run
 
@@ -93,7 +93,7 @@ def test_long_tables_are_abridged() -> None:
 
 @pytest.mark.render
 def test_report_renders_missing_default_scenes(run_dir: Path) -> None:
-    ok, why = sc.can_render()
+    ok, why = scene_render.can_render()
     if not ok:
         pytest.skip(f"no off-screen OpenGL context on this machine: {why}")
     assert main(["report", str(run_dir), "--scene-size", "200"]) == 0

@@ -15,13 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from taplab.analysis.contacts import Material
-from taplab.analysis.yields import (
-    ContactState,
-    binomial_interval,
-    detect_yields,
-    omega_y,
-    pair_keys,
-)
+from taplab.analysis.yield_stats import binomial_interval, omega_y
+from taplab.analysis.yields import ContactState, detect_yields, pair_keys
 from taplab.workflow.dumps import PAIR_KEYWORDS, iter_custom, iter_local
 
 DATA = Path(__file__).parent / "data" / "pack"

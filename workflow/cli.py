@@ -16,6 +16,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from importlib.metadata import PackageNotFoundError, version
 
 from taplab.workflow.errors import TaplabError
 
@@ -46,7 +47,6 @@ def build_parser() -> argparse.ArgumentParser:
             "(Kabla & Debregeas, PRL 92, 035501, 2004) and the mean-field contact trap model."
         ),
     )
-    from importlib.metadata import PackageNotFoundError, version
 
     try:
         ver = version("taplab")

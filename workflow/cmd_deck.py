@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from taplab.workflow import protocol, render_all, store
+from taplab.workflow.errors import InputError
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -19,9 +22,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from taplab.workflow import protocol, render_all, store
-    from taplab.workflow.errors import InputError
-
     # argparse hands '--np=--' through as [] without calling type=int
     if not isinstance(args.np, int) or args.np < 1:
         raise InputError("--np", args.np, "an integer >= 1")

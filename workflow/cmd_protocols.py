@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import json
+
+from taplab.workflow import protocol
+from taplab.workflow.keys import markdown
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,13 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    import json
-
-    from taplab.workflow import protocol
-
     if args.keys:
-        from taplab.workflow.keys import markdown
-
         print(markdown())
         return 0
     if args.protocol:

@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 from pathlib import Path
+
+from taplab.workflow.errors import InputError
+from taplab.workflow.runner import RunOptions, run_file
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,35 +31,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=main)
 
 
-def default_out(name: str, hashes: list[str]) -> Path:
-    from taplab.workflow.protocol import digest
-
-    key = hashes[0] if len(hashes) == 1 else digest(hashes)
-    return Path("runs") / f"{name}-{key[:8]}"
-
-
 def main(args: argparse.Namespace) -> int:
-    import json
-    import sys
-
-    from taplab.workflow import protocol
-    from taplab.workflow.errors import InputError
-    from taplab.workflow.runner import Runner, RunOptions
-
+    """Run ``taplab run``; prints one JSON line per run directory."""
     # argparse hands '--np=--' through as [] without calling type=int
     if not isinstance(args.np, int) or args.np < 1:
         raise InputError("--np", args.np, "an integer >= 1")
-    found = protocol.read_variants(args.protocol)
-    base_name = found[0][1].name.split("[")[0]
-    out = args.out or default_out(base_name, [p.run_hash() for _, p in found])
     opts = RunOptions(np=args.np, binary=args.liggghts, keep_dumps=args.keep_dumps,
                       progress=not args.quiet)
-    for label, proto in found:
-        target = out / label if label else out
-        summary = Runner(proto, target, opts).run()
+
+    def done(target: Path, summary: dict) -> None:
         last = summary["taps"][-1] if summary["taps"] else {}
         print(json.dumps({"out": str(target), "status": summary["status"],
                           "n_particles": summary["n_particles"], "taps": len(summary["taps"]),
                           "phi_surface_end": last.get("phi_surface"),
                           "wall_time_s": round(summary["wall_time_s"], 2)}), file=sys.stdout)
+
+    run_file(args.protocol, args.out, opts, on_done=done)
     return 0

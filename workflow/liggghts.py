@@ -12,12 +12,13 @@ import os
 import re
 import shutil
 import subprocess
+import tempfile
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from taplab.workflow.errors import ConfigError, SimulationError
+from taplab.workflow.errors import ConfigError, InputError, SimulationError
 
 SUPPORTED_MAJOR = "3.8"
 _VERSION_RE = re.compile(r"LIGGGHTS \(Version LIGGGHTS-PUBLIC ([0-9.]+)")
@@ -52,7 +53,6 @@ class _LogWatchdog(threading.Thread):
 @functools.lru_cache(maxsize=8)
 def version(binary: str) -> str:
     """Version string of a LIGGGHTS binary, e.g. ``"3.8.0"``."""
-    import tempfile
 
     try:
         # in a scratch directory: LIGGGHTS opens its default log file even for -h
@@ -109,8 +109,6 @@ class Launcher:
             raise ConfigError(f"LIGGGHTS {ver} at {exe} is not supported: taplab's decks are "
                               f"written for LIGGGHTS-PUBLIC {SUPPORTED_MAJOR}.x")
         if np < 1:
-            from taplab.workflow.errors import InputError
-
             raise InputError("--np", np, ">= 1")
         if np > 1 and shutil.which("mpirun") is None:
             raise ConfigError("--np > 1 needs mpirun (apt-get install openmpi-bin)")

@@ -14,6 +14,7 @@ what was computed, not by what it was called.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
@@ -204,7 +205,6 @@ def variants(data: Any, source: str | None = None) -> list[tuple[str, Protocol]]
     A ``sweep = { "stages[1].taps" = [0, 5, 15] }`` table makes one protocol per value, labelled
     ``taps=0`` etc.; each is validated and hashed on its own.
     """
-    import copy
 
     if not isinstance(data, dict):
         raise InputError("<top>", data, "a TOML document", source)

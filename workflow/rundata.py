@@ -28,6 +28,7 @@ from taplab.workflow import derived, layout, store
 from taplab.workflow.errors import DataError, InputError
 from taplab.workflow.layout import H5, SUMMARY, RunLayout
 from taplab.workflow.packing import Window
+from taplab.workflow.rundir import RunDir
 
 #: What ``taplab analyze`` and ``taplab fit`` add to each derived file, lost when it is rebuilt.
 ADDED_LATER = {H5: "its /analysis and /fit groups (rerun taplab analyze and taplab fit)",
@@ -214,8 +215,6 @@ class RunData:
                 and any(self.root.glob(f"stages/*/seg*/{derived.RECORD}")))
 
     def _rebuild(self, which: set[str], why: str) -> None:
-        from taplab.workflow.rundir import RunDir
-
         proto = derived.protocol_of(self.params_json(), str(self.layout.params))
         with RunDir(self.root, proto).locked():
             # another process may have rebuilt them while we waited for nothing: check again
@@ -453,24 +452,23 @@ class RunData:
     def probing_stage(self) -> str | None:
         """The probing (gentle) stage: the one of weakest tap amplitude > 0 with kept states.
 
-        Stages are named as in the ``stage`` column of ``/taps`` (their kind). A rest state
-        kept after tap ``t`` belongs to the stage of tap ``t`` (so the state kept just before a
-        stage's first tap belongs to the stage before). A stage's amplitude is the smallest
-        finite amplitude > 0 among its taps: taps of amplitude 0 (null taps) never make a
-        stage the probing one. Ties go to the stage with more kept states, then to the one
-        kept first. Without an amplitude column every stage with kept states ties; without a
-        tap table the states' own ``stage`` attributes are counted. ``None`` when no stage
-        qualifies.
+        The one rule every command uses. Stages are named as in the ``stage`` column of
+        ``/taps`` (their kind). A rest state kept after tap ``t`` (group ``/states/TTTTTT``)
+        belongs to the stage of tap ``t``, so the state kept just before a stage's first tap
+        belongs to the stage before. A stage's amplitude is the smallest finite amplitude
+        > 0 among its taps: taps of amplitude 0 (null taps) never make a stage the probing
+        one. Ties go to the stage with more kept states, then to the one kept first. Without
+        an amplitude column every stage with kept states ties; without a tap table the
+        states' own ``stage`` attributes are counted. ``None`` when no stage qualifies.
         """
         taps = self.taps
-        states = [self.state(t) for t in self.kept_taps()]
         if "stage" in taps and "index" in taps and len(taps["stage"]):
             idx = np.asarray(taps["index"], dtype=np.int64)
             names = np.asarray(taps["stage"]).astype(str)
             stage_of = dict(zip(idx.tolist(), names.tolist(), strict=True))
             kept: dict[str, int] = {}
-            for s in states:
-                name = stage_of.get(s.tap)
+            for tap in self.kept_taps():
+                name = stage_of.get(tap)
                 if name is not None:
                     kept[name] = kept.get(name, 0) + 1
             amp = {n: 0.0 for n in kept}
@@ -484,7 +482,7 @@ class RunData:
                 return None
             return min(candidates, key=lambda n: (amp[n], -kept[n]))
         counts: dict[str, int] = {}
-        for s in states:
+        for s in self.iter_states():
             counts[s.stage] = counts.get(s.stage, 0) + 1
         return max(counts, key=lambda n: counts[n]) if counts else None
 

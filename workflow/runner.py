@@ -25,13 +25,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from taplab.workflow import deck, derived, diskspace, ingest, layout, liggghts, stagecache, store
 from taplab.workflow.derived import DONE, RECORD, read_record
 from taplab.workflow.errors import DataError
 from taplab.workflow.layout import SUMMARY
 from taplab.workflow.mesh import write_cell
 from taplab.workflow.packing import Window
-from taplab.workflow.protocol import Prepare, Protocol, TapStage
+from taplab.workflow.protocol import Prepare, Protocol, TapStage, digest, read_variants
 from taplab.workflow.rundir import RunDir
 
 
@@ -286,7 +287,6 @@ class Runner:
         if not h5.exists():
             return None
         import h5py
-        import numpy as np
 
         with h5py.File(h5, "r") as f:
             r = f[layout.state_key(0)]["particles/radius"][()]
@@ -310,3 +310,44 @@ class Runner:
 def run(proto: Protocol, out: Path, options: RunOptions | None = None) -> dict[str, Any]:
     """Run ``proto`` in ``out`` (resuming whatever is finished); return the summary."""
     return Runner(proto, out, options).run()
+
+
+def default_out(name: str, hashes: list[str]) -> Path:
+    """``runs/NAME-HASH``: the run directory of a protocol (of a sweep: of all its variants)."""
+    key = hashes[0] if len(hashes) == 1 else digest(hashes)
+    return Path("runs") / f"{name}-{key[:8]}"
+
+
+def run_file(name_or_path: str, out: Path | None = None, options: RunOptions | None = None,
+             on_done: Callable[[Path, dict[str, Any]], None] | None = None
+             ) -> list[tuple[Path, dict[str, Any]]]:
+    """Run a protocol file (or shipped protocol), every variant of its sweep in ``OUT/LABEL``.
+
+    Parameters
+    ----------
+    name_or_path
+        A ``.toml`` file or the name of a shipped protocol.
+    out
+        The run directory (of a sweep: the directory of its members); default
+        :func:`default_out`.
+    options
+        How to run.
+    on_done
+        Called with each variant's directory and summary as it finishes.
+
+    Returns
+    -------
+    list
+        ``(directory, summary)`` of every variant, in sweep order.
+    """
+    found = read_variants(name_or_path)
+    base_name = found[0][1].name.split("[")[0]
+    out = out or default_out(base_name, [p.run_hash() for _, p in found])
+    done = []
+    for label, proto in found:
+        target = out / label if label else out
+        summary = Runner(proto, target, options).run()
+        if on_done is not None:
+            on_done(target, summary)
+        done.append((target, summary))
+    return done

@@ -10,8 +10,10 @@ else ``~/.cache/taplab/stages``. Files are hard-linked when cache and run share 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import shutil
+from importlib import resources
 from pathlib import Path
 
 COMPLETE = "COMPLETE"
@@ -19,8 +21,6 @@ COMPLETE = "COMPLETE"
 
 def code_key() -> str:
     """Digest of the deck templates: a cached stage is only reused by the same decks."""
-    import hashlib
-    from importlib import resources
 
     h = hashlib.sha256()
     root = resources.files("taplab.inputs") / "templates"

@@ -88,15 +88,16 @@ def write_text_atomic(target: str | os.PathLike[str], text: str) -> None:
         tmp.write_text(text)
 
 
-def _jsonable(obj: Any) -> Any:
+def jsonable(obj: Any) -> Any:
+    """``obj`` with numpy values as Python ones, tuples as lists, NaN and inf as ``None``."""
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
+        return jsonable(obj.tolist())
     if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
+        return jsonable(obj.item())
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
     if isinstance(obj, Path):
@@ -106,7 +107,7 @@ def _jsonable(obj: Any) -> Any:
 
 def write_json_atomic(target: str | os.PathLike[str], data: Any) -> None:
     """Write ``data`` as indented JSON atomically; NaN and inf become ``null``."""
-    write_text_atomic(target, json.dumps(_jsonable(data), indent=2, sort_keys=False) + "\n")
+    write_text_atomic(target, json.dumps(jsonable(data), indent=2, sort_keys=False) + "\n")
 
 
 def read_json(path: str | os.PathLike[str]) -> Any:

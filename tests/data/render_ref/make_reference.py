@@ -12,13 +12,13 @@ from pathlib import Path
 
 from PIL import Image
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
 
-from taplab.analysis import scenes as sc
-from test_render import REF_PNG, _reference_frame
+from taplab.analysis import scene_render
+from test_render import REF_PNG, reference_frame
 
 if __name__ == "__main__":
-    frame, spec = _reference_frame()
-    img = sc.render_image(frame, spec, (160, 160))
+    frame, spec = reference_frame()
+    img = scene_render.render_image(frame, spec, (160, 160))
     Image.fromarray(img).save(REF_PNG)
     print(f"wrote {REF_PNG}")

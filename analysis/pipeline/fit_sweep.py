@@ -11,52 +11,75 @@ Hertz-rescaled, and the trap model's x) and the figures ``SWEEP/figures/fit_tau_
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+from taplab.analysis import fit_figures
+from taplab.analysis.pipeline.fit import (
+    FIT_JSON,
+    FitOptions,
+    compaction_curve_of,
+    describe,
+    fit_run,
+    fmt,
+    tau_curve,
+)
+from taplab.workflow import store, sweeps
+from taplab.workflow.errors import InputError, TaplabError
 
-def fit_sweep(root: Path, members: list[Path], args: argparse.Namespace,
-              fit_one: Callable[[argparse.Namespace], int]) -> dict:
-    """Fit every member with ``fit_one`` and write the sweep's ``fit.json`` and figures.
+#: Waiting times at which the members' tau are compared.
+TW_COMPARE = (10, 100)
+
+
+def fit_sweep(root: str | Path, options: FitOptions | None = None,
+              progress: Callable[[str], None] | None = None) -> dict:
+    """Fit every member of a sweep directory and write its ``fit.json`` and figures.
 
     Parameters
     ----------
     root
-        The sweep directory.
-    members
-        Its run directories, in sweep order (:func:`taplab.analysis.sweeps.members`).
-    args
-        The parsed ``taplab fit`` options; each member is fitted with them (``--compare`` is
-        not passed on: the members are the comparison).
-    fit_one
-        ``taplab fit`` on one run directory.
+        The sweep directory; its members are :func:`taplab.workflow.sweeps.members`.
+    options
+        How each member is fitted (``compare`` must be empty: the members are the
+        comparison).
+    progress
+        Called with each line worth showing (a member started, its results, its failure).
 
     Returns
     -------
     dict
         What was written to ``root/fit.json``.
-    """
-    from taplab.analysis import sweeps
-    from taplab.analysis.cmd_fit import fmt
-    from taplab.workflow import store
-    from taplab.workflow.errors import InputError, TaplabError
 
-    if args.compare:
-        raise InputError("--compare", [str(c) for c in args.compare],
+    Raises
+    ------
+    InputError
+        With ``compare`` given, without members, or when no member can be fitted.
+    """
+    root = Path(root)
+    opts = options or FitOptions()
+    say = progress or (lambda _line: None)
+    if opts.compare:
+        raise InputError("--compare", [str(c) for c in opts.compare],
                          "nothing with a sweep directory: its members are drawn together")
+    members = sweeps.members(root)
+    if not members:
+        raise InputError("RUN", str(root), "a sweep directory holding run directories")
+    one = dataclasses.replace(opts, compare=())
     rows, fits, fitted, failed = [], [], [], []
     for member in members:
-        print(f"== {member}")
+        say(f"== {member}")
         try:
-            fit_one(argparse.Namespace(**{**vars(args), "run": member, "compare": ()}))
+            fit = fit_run(member, one)
         except TaplabError as exc:
             # One member too short for a fit must not hide the others' results.
-            print(f"  not fitted: {exc}")
+            say(f"  not fitted: {exc}")
             failed.append({"run": str(member), "label": sweeps.label(member),
                            "message": str(exc)})
             continue
-        fit = store.read_json(member / "fit.json")
+        for line in describe(fit):
+            say(line)
         fits.append(fit)
         fitted.append(member)
         rows.append(_row(member, sweeps.label(member), fit))
@@ -65,18 +88,25 @@ def fit_sweep(root: Path, members: list[Path], args: argparse.Namespace,
                          f"fitted; none could: {failed[0]['message']}")
     out: dict = {"sweep": str(root), "members": rows, "not_fitted": failed,
                  "phi_s_range": _range([r["phi_s"] for r in rows])}
-    out["figures"] = [] if args.no_figures else [
+    out["figures"] = [] if not opts.figures else [
         str(p.relative_to(root)) for p in _figures(root, fitted, fits, rows)]
-    store.write_json_atomic(root / "fit.json", out)
-    print(f"sweep fit: {len(rows)} runs, phi_s "
-          + ", ".join(fmt(r["phi_s"], 4) for r in rows) + f" -> {root / 'fit.json'}")
-    for r in rows:
-        print(f"  {r['label']}: phi_s = {fmt(r['phi_s'], 4)}, "
-              f"beta = {fmt(r['beta'])} (Hertz-rescaled {fmt(r['beta_hertz'])}), "
-              f"alpha = {fmt(r['alpha'])} ({fmt(r['alpha_hertz'])}), "
-              f"x = {fmt(r['dsigma_over_sigma0'])}, Hertz-rescaled tau at t_w = "
-              + ", ".join(f"{k}: {fmt(v)}" for k, v in r["tau_at_tw_hertz"].items()))
+    store.write_json_atomic(root / FIT_JSON, out)
     return out
+
+
+def describe_sweep(out: dict) -> list[str]:
+    """The lines ``taplab fit SWEEP`` prints at the end (``out`` as :func:`fit_sweep` returns)."""
+    rows = out["members"]
+    lines = [f"sweep fit: {len(rows)} runs, phi_s "
+             + ", ".join(fmt(r["phi_s"], 4) for r in rows)
+             + f" -> {Path(out['sweep']) / FIT_JSON}"]
+    for r in rows:
+        lines.append(f"  {r['label']}: phi_s = {fmt(r['phi_s'], 4)}, "
+                     f"beta = {fmt(r['beta'])} (Hertz-rescaled {fmt(r['beta_hertz'])}), "
+                     f"alpha = {fmt(r['alpha'])} ({fmt(r['alpha_hertz'])}), "
+                     f"x = {fmt(r['dsigma_over_sigma0'])}, Hertz-rescaled tau at t_w = "
+                     + ", ".join(f"{k}: {fmt(v)}" for k, v in r["tau_at_tw_hertz"].items()))
+    return lines
 
 
 def _row(member: Path, label: str, fit: dict) -> dict:
@@ -97,17 +127,12 @@ def _row(member: Path, label: str, fit: dict) -> dict:
             1 for tau, lag in zip(tab.get("tau", []), tab.get("max_lag", []), strict=False)
             if tau > lag)
         # tau at common waiting times: the paper finds tau(t_w) "rather insensitive to phi_s"
-        row["tau_at_tw" + suffix] = {str(t): _tau_at(tab, t) for t in TW_COMPARE}
+        row["tau_at_tw" + suffix] = {str(t): tau_at(tab, t) for t in TW_COMPARE}
     return row
 
 
-TW_COMPARE = (10, 100)
-
-
-def _tau_at(tab: dict, tw: float) -> float | None:
+def tau_at(tab: dict, tw: float) -> float | None:
     """tau at ``tw`` by log-log interpolation of the measured tau(t_w); None outside them."""
-    import numpy as np
-
     t = np.asarray(tab.get("t_w", []), float)
     tau = np.asarray(tab.get("tau", []), float)
     ok = (t > 0) & np.isfinite(tau) & (tau > 0)
@@ -119,9 +144,6 @@ def _tau_at(tab: dict, tw: float) -> float | None:
 
 
 def _figures(root: Path, members: list[Path], fits: list[dict], rows: list[dict]) -> list[Path]:
-    from taplab.analysis import fit_figures
-    from taplab.analysis.cmd_fit import compaction_curve_of, fmt, tau_curve
-
     fig_dir = root / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     written = []

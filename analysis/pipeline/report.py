@@ -17,8 +17,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from taplab.analysis import scenes as sc
+from taplab.analysis.pipeline import render as cr
+from taplab.analysis.pipeline.runview import RunView
 from taplab.workflow import store
+from taplab.workflow.errors import TaplabError
 from taplab.workflow.layout import RunLayout
+from taplab.workflow.rundata import RunData
 
 REPORT_NAME = "report.html"
 
@@ -127,22 +132,17 @@ def find_figures(figures_dir: Path) -> list[Figure]:
     return figs
 
 
-def _run_attrs(h5_path: Path) -> dict[str, Any]:
-    if not h5_path.is_file():
+def _run_attrs(run: RunData) -> dict[str, Any]:
+    if not run.has_h5:
         return {}
-    import h5py
-
     try:
-        with h5py.File(h5_path, "r") as h5:
-            out = {k: _plain(v) for k, v in h5.attrs.items() if k != "params_json"}
-            states = h5.get("states")
-            if states is not None:
-                taps = sorted(int(k) for k in states if k.isdigit())
-                out["kept states"] = len(taps)
-                if taps:
-                    out["kept taps"] = f"{taps[0]} … {taps[-1]}"
-            return out
-    except OSError as exc:
+        out = {k: _plain(v) for k, v in run.attrs().items()}
+        taps = run.kept_taps()
+        out["kept states"] = len(taps)
+        if taps:
+            out["kept taps"] = f"{taps[0]} … {taps[-1]}"
+        return out
+    except TaplabError as exc:
         return {"run.h5": f"unreadable ({exc})"}
 
 
@@ -156,17 +156,22 @@ def _plain(value: Any) -> Any:
 
 def collect(root: str | os.PathLike[str]) -> ReportData:
     """Read params.json, summary.json, the root attributes of run.h5 and every figure."""
-    layout = RunLayout(Path(root))
-    data = ReportData(layout.root)
-    for attr, path in (("params", layout.params), ("summary", layout.summary)):
-        if path.is_file():
+    with RunData(root) as run:
+        layout = run.layout
+        data = ReportData(layout.root)
+        for attr, path, read in (("params", layout.params, run.params_json),
+                                 ("summary", layout.summary, lambda: run.summary)):
             try:
-                setattr(data, attr, store.read_json(path))
-            except ValueError as exc:
+                value = read()
+            except TaplabError as exc:
                 data.notes.append(f"{path.name} could not be read: {exc}")
-        else:
-            data.notes.append(f"{path.name} is missing")
-    data.run_attrs = _run_attrs(layout.h5)
+                continue
+            if path.is_file():
+                setattr(data, attr, value)
+            else:
+                data.notes.append(f"{path.name} is missing")
+        data.run_attrs = _run_attrs(run)
+        data.notes.extend(run.notes)
     data.figures = find_figures(layout.figures)
     if not data.figures:
         data.notes.append("no figures yet: run `taplab analyze`, `taplab fit`, `taplab model`")
@@ -362,13 +367,9 @@ def default_scenes(root: Path, size: tuple[int, int] = (800, 800),
     contacts when the contact analysis marked them; the displacements when there are two
     kept states. Returns the files written and notes on what could not be drawn.
     """
-    from taplab.analysis import cmd_render as cr
-    from taplab.analysis import scenes as sc
-    from taplab.workflow.errors import TaplabError
-
     written: list[Path] = []
     notes: list[str] = []
-    with cr.RunView(root) as run:
+    with RunView(root) as run:
         taps = run.taps()
         if not taps:
             return written, ["no kept state in run.h5: no scenes rendered"]
@@ -471,7 +472,7 @@ def write_report(root: str | os.PathLike[str], out: str | os.PathLike[str] | Non
     """
     root = Path(root)
     notes: list[str] = []
-    if scenes and RunLayout(root).h5.is_file():
+    if scenes and RunData(root).has_h5:
         _, notes = default_scenes(root, size)
     data = collect(root)
     fitted = [f for f in data.figures if f.group == "Compaction" and f.path.name != OVERVIEW_PNG]
