@@ -24,7 +24,10 @@ import sys
 import time
 from pathlib import Path
 
-from taplab.workflow.cli import main as taplab
+from taplab.analysis.pipeline.analyze import AnalyzeOptions, analyze_sweep
+from taplab.analysis.pipeline.fit_sweep import describe_sweep, fit_sweep
+from taplab.workflow.errors import TaplabError
+from taplab.workflow.runner import RunOptions, run_file
 
 OUT = Path(__file__).resolve().parent / "out"
 
@@ -58,14 +61,15 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     t0 = time.perf_counter()
-    for cmd in (["run", args.protocol, "--np", str(args.np), "--out", str(args.out), "--quiet"],
-                ["analyze", str(args.out), "--no-figures"],
-                ["fit", str(args.out)]):
-        code = taplab(cmd)
-        if code:
-            print(f"taplab {' '.join(cmd)} failed with exit code {code}", file=sys.stderr)
-            return code
-    fit = json.loads((args.out / "fit.json").read_text())
+    # what `taplab run`, `taplab analyze --no-figures` and `taplab fit` do on the sweep
+    try:
+        run_file(args.protocol, args.out, RunOptions(np=args.np, progress=False))
+        analyze_sweep(args.out, AnalyzeOptions(figures=False))
+        fit = fit_sweep(args.out)
+    except TaplabError as exc:
+        print(f"bench_fig3: {exc}", file=sys.stderr)
+        return exc.exit_code
+    print("\n".join(describe_sweep(fit)))
     rows = [_member_row(m, args.out) for m in fit["members"]]
 
     head = ("run", "phi_s", "dphi gentle", "tau(10)", "tau(100)", "beta (Hertz)",

@@ -46,7 +46,8 @@ def test_tap_segment_runs_whole_periods_with_the_derived_step():
     proto = protocol.read("default")
     dt, n = proto.scene.timestep()
     text = deck.render_taps(proto, 2, 11, 20, "../x/end.restart", [15], [15])
-    assert re.search(rf"^timestep\s+{re.escape(deck._g(dt))}$", text, re.M)
+    # the deck writes numbers with 15 significant digits
+    assert re.search(rf"^timestep\s+{re.escape(f'{dt:.15g}')}$", text, re.M)
     assert f"run {n} post no" in text
     assert "variable tap loop 11 20" in text
     assert 'if "${tap} == 15" then "write_dump all custom' in text

@@ -1,1 +1,5 @@
-"""Decks, protocols, runs: everything that drives LIGGGHTS."""
+"""What to run and running it: protocols, decks, LIGGGHTS, and the run-directory format.
+
+Imports nothing of :mod:`taplab.analysis`; :class:`taplab.workflow.rundata.RunData` is the one
+reader of a run directory.
+"""

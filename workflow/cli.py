@@ -39,7 +39,13 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Return the top-level parser with every available subcommand registered."""
+    """Return the top-level parser with every subcommand of :data:`COMMANDS` registered.
+
+    Raises
+    ------
+    ImportError
+        When a listed command module does not exist (or fails to import).
+    """
     parser = _Parser(
         prog="taplab",
         description=(
@@ -47,7 +53,6 @@ def build_parser() -> argparse.ArgumentParser:
             "(Kabla & Debregeas, PRL 92, 035501, 2004) and the mean-field contact trap model."
         ),
     )
-
     try:
         ver = version("taplab")
     except PackageNotFoundError:  # pragma: no cover - running from a bare checkout

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from taplab.workflow import protocol, render_all, store
 from taplab.workflow.errors import InputError
+from taplab.workflow.layout import PARAMS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,7 +33,7 @@ def main(args: argparse.Namespace) -> int:
             target = out / rel
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_text(text)
-        store.write_json_atomic(out / "params.json", proto.as_dict())
+        store.write_json_atomic(out / PARAMS, proto.as_dict())
         for rel in files:
             print(out / rel)
     return 0

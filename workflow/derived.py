@@ -22,7 +22,7 @@ from typing import Any
 
 from taplab.workflow import liggghts, store
 from taplab.workflow.errors import DataError
-from taplab.workflow.layout import H5, SUMMARY, RunLayout
+from taplab.workflow.layout import H5, PARAMS, STATES, SUMMARY, RunLayout
 from taplab.workflow.protocol import Protocol, TapStage, from_dict
 from taplab.workflow.results import taps_table
 
@@ -81,8 +81,8 @@ def protocol_of(params: dict[str, Any], source: str | None = None) -> Protocol:
     """The protocol of a run from its ``params.json`` (name and canonical inputs)."""
     inputs = params.get("inputs") if isinstance(params, dict) else None
     if not isinstance(inputs, dict):
-        raise DataError(f"{source or 'params.json'}: no 'inputs' table, so the protocol of "
-                        "this run is unknown")
+        raise DataError(f"{source or PARAMS}: no 'inputs' table, so the protocol of this "
+                        "run is unknown")
     return from_dict({"name": params.get("name", "unnamed"),
                       "description": params.get("description", ""), **inputs}, source)
 
@@ -192,7 +192,7 @@ def write_h5(layout: RunLayout, proto: Protocol, segs: Segments,
         h5.attrs["run_hash"] = proto.run_hash()
         h5.attrs["params_json"] = layout.params.read_text()
         taps_table(h5.require_group("taps"), summary["taps"])
-        states = h5.require_group("states")
+        states = h5.require_group(STATES)
         for seg in dict.fromkeys(segs.paths):
             sh5 = seg / "states.h5"
             if not sh5.exists():
@@ -200,7 +200,7 @@ def write_h5(layout: RunLayout, proto: Protocol, segs: Segments,
             rel = os.path.relpath(sh5, layout.root)
             with h5py.File(sh5, "r") as src:
                 for key in src.get("states", {}):
-                    states[key] = h5py.ExternalLink(rel, f"/states/{key}")
+                    states[key] = h5py.ExternalLink(rel, f"/{STATES}/{key}")
 
 
 def write_outputs(layout: RunLayout, proto: Protocol, segs: Segments, status: str,

@@ -37,6 +37,8 @@ H5 = "run.h5"
 FIGURES = "figures"
 STAGES = "stages"
 LOCK = "lock"
+#: Group of run.h5 (and of a segment's states.h5) holding the kept rest states.
+STATES = "states"
 
 
 def tap_name(tap: int) -> str:
@@ -46,7 +48,7 @@ def tap_name(tap: int) -> str:
 
 def state_key(tap: int) -> str:
     """Name of the HDF5 group of the rest state after tap ``tap`` (0 = before any tap)."""
-    return f"states/{tap_name(tap)}"
+    return f"{STATES}/{tap_name(tap)}"
 
 
 @dataclass(frozen=True)

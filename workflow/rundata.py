@@ -26,8 +26,10 @@ from typing import Any, NamedTuple
 import numpy as np
 from taplab.workflow import derived, layout, store
 from taplab.workflow.errors import DataError, InputError
+from taplab.workflow.h5groups import Group, StateView, plain, text
 from taplab.workflow.layout import H5, SUMMARY, RunLayout
 from taplab.workflow.packing import Window
+from taplab.workflow.protocol import Protocol
 from taplab.workflow.rundir import RunDir
 
 #: What ``taplab analyze`` and ``taplab fit`` add to each derived file, lost when it is rebuilt.
@@ -41,123 +43,6 @@ class MaterialParams(NamedTuple):
     youngs_modulus_pa: float
     poisson_ratio: float
     friction: float
-
-
-def _text(v: object) -> str:
-    return v.decode() if isinstance(v, bytes) else str(v)
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, bytes):
-        return value.decode("utf-8", "replace")
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
-def _box_from(attrs: Any) -> np.ndarray | None:
-    """(3, 2) box bounds from a ``box`` attribute ((3, 2) or (2, 3)) or ``box_lo``/``box_hi``."""
-    if "box" in attrs:
-        b = np.asarray(attrs["box"], dtype=float)
-        if b.shape == (3, 2):
-            return b
-        if b.shape == (2, 3):
-            return b.T
-    if "box_lo" in attrs and "box_hi" in attrs:
-        return np.stack([np.asarray(attrs["box_lo"], float), np.asarray(attrs["box_hi"], float)],
-                        axis=1)
-    return None
-
-
-class Group:
-    """A group of ``run.h5``, read lazily: its attributes and datasets as numpy arrays.
-
-    Parameters
-    ----------
-    node
-        The open ``h5py.Group``.
-    where
-        How error messages name it (e.g. ``"state 000005"``).
-    filename
-        The file, for error messages.
-    """
-
-    def __init__(self, node: Any, where: str, filename: Path):
-        self._node = node
-        self.where = where
-        self.filename = filename
-
-    @property
-    def attrs(self) -> dict[str, Any]:
-        """Attributes, with bytes decoded and numpy scalars as Python numbers."""
-        return {k: _plain(v) for k, v in self._node.attrs.items()}
-
-    def __contains__(self, path: str) -> bool:
-        return path in self._node
-
-    def keys(self) -> list[str]:
-        """Names of the members (datasets and groups) directly below."""
-        return list(self._node.keys())
-
-    def is_group(self, path: str) -> bool:
-        """Whether ``path`` exists below and is a group."""
-        return path in self._node and hasattr(self._node[path], "keys")
-
-    def read(self, path: str) -> np.ndarray:
-        """The dataset ``path`` below this group; a :class:`DataError` naming it if absent."""
-        try:
-            ds = self._node[path]
-        except KeyError:
-            raise DataError(f"{self.filename}: {self.where} has no dataset {path}") from None
-        return ds[()]
-
-    def get(self, path: str) -> np.ndarray | None:
-        """The dataset ``path``, or ``None`` if there is none."""
-        if path not in self._node or hasattr(self._node[path], "keys"):
-            return None
-        return self._node[path][()]
-
-    def columns(self, path: str) -> dict[str, np.ndarray] | None:
-        """Every dataset of the sub-group ``path`` by name, or ``None`` without that group."""
-        if not self.is_group(path):
-            return None
-        return {k: np.asarray(v[()]) for k, v in self._node[path].items()}
-
-    def group(self, path: str) -> Group | None:
-        """The sub-group ``path``, or ``None``."""
-        if not self.is_group(path):
-            return None
-        return Group(self._node[path], f"{self.where}/{path}", self.filename)
-
-
-class StateView(Group):
-    """One kept rest state ``/states/TTTTTT`` (groups ``particles``, ``pairs``, ``walls``).
-
-    Attributes
-    ----------
-    key
-        The tap number its group is named by.
-    tap
-        Its ``tap`` attribute (the key when absent).
-    stage
-        Name of the stage that produced it (attribute ``stage``; ``""`` if absent).
-    """
-
-    def __init__(self, node: Any, key: int, filename: Path):
-        super().__init__(node, f"state {layout.tap_name(key)}", filename)
-        self.key = key
-        attrs = node.attrs
-        self.tap = int(attrs.get("tap", key))
-        self.stage = _text(attrs.get("stage", ""))
-
-    def box(self) -> np.ndarray | None:
-        """(3, 2) box bounds recorded with the state, its particles or the file; else None."""
-        for where in (self._node.attrs, self._node["particles"].attrs
-                      if self.is_group("particles") else {}, self._node.file.attrs):
-            box = _box_from(where)
-            if box is not None:
-                return box
-        return None
 
 
 class RunData:
@@ -215,9 +100,9 @@ class RunData:
                 and any(self.root.glob(f"stages/*/seg*/{derived.RECORD}")))
 
     def _rebuild(self, which: set[str], why: str) -> None:
-        proto = derived.protocol_of(self.params_json(), str(self.layout.params))
+        proto = self.protocol()
         with RunDir(self.root, proto).locked():
-            # another process may have rebuilt them while we waited for nothing: check again
+            # another process may have rebuilt them since we looked: check again, locked
             which = which & derived.damaged(self.layout)
             if which:
                 derived.rebuild(self.layout, proto, which)
@@ -262,7 +147,7 @@ class RunData:
 
     def attrs(self) -> dict[str, Any]:
         """Root attributes of ``run.h5`` (versions, run hash), without ``params_json``."""
-        return {k: _plain(v) for k, v in self._file().attrs.items() if k != "params_json"}
+        return {k: plain(v) for k, v in self._file().attrs.items() if k != "params_json"}
 
     def group(self, path: str) -> Group | None:
         """A group of ``run.h5`` such as ``analysis/yields``, or ``None``."""
@@ -292,12 +177,22 @@ class RunData:
             elif self.layout.h5.is_file():
                 text = self._file().attrs.get("params_json")
                 try:
-                    self._params = json.loads(_text(text)) if text is not None else {}
+                    self._params = json.loads(text(text)) if text is not None else {}
                 except json.JSONDecodeError:
                     self._params = {}
             else:
                 self._params = {}
         return self._params
+
+    def protocol(self) -> Protocol:
+        """The run's protocol, from ``params.json`` (its name and canonical inputs).
+
+        Raises
+        ------
+        DataError
+            When ``params.json`` is damaged or does not record the inputs (a hand-made run).
+        """
+        return derived.protocol_of(self.params_json(), str(self.layout.params))
 
     def _scene(self, part: str) -> dict[str, Any]:
         scene = self.params.get("scene")
@@ -440,12 +335,12 @@ class RunData:
             if node is not None and hasattr(node, "keys"):
                 for k in node:
                     a = node[k][()]
-                    out[k] = np.array([_text(v) for v in a]) if a.dtype.kind in "OS" else a
+                    out[k] = np.array([text(v) for v in a]) if a.dtype.kind in "OS" else a
             elif node is not None:
                 arr = node[()]
                 for k in arr.dtype.names or ():
                     a = arr[k]
-                    out[k] = np.array([_text(v) for v in a]) if a.dtype.kind in "OS" else a
+                    out[k] = np.array([text(v) for v in a]) if a.dtype.kind in "OS" else a
             self._taps = out
         return self._taps
 

@@ -17,7 +17,7 @@ from taplab.analysis import aging, dws, fit_figures
 from taplab.analysis.compaction import fit_compaction, phi_s
 from taplab.analysis.pipeline import fit_trap, readers
 from taplab.workflow import store
-from taplab.workflow.errors import ConfigError, InputError, TaplabError
+from taplab.workflow.errors import ConfigError, DataError, InputError, TaplabError
 from taplab.workflow.rundata import RunData
 from taplab.workflow.rundir import holder
 
@@ -176,7 +176,10 @@ def fit_run(root: str | Path, options: FitOptions | None = None) -> dict[str, An
         taps = run.taps
         contacts, m = readers.dem_contacts(run, res.stage)
         messages += m
-        initial = run.summary.get("initial")
+        try:
+            initial = run.summary.get("initial")  # the prepared pack, for phi_s
+        except DataError:
+            initial = None  # phi_s is then read from the tap table alone
         out: dict = {
             "run": str(run.root), "stage": res.stage, "method": res.method,
             "optics": optics.as_dict(),

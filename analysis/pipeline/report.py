@@ -9,6 +9,7 @@ names say; missing default scenes are rendered first unless asked not to.
 from __future__ import annotations
 
 import base64
+import contextlib
 import datetime as _dt
 import html
 import os
@@ -20,9 +21,10 @@ from typing import Any
 from taplab.analysis import scenes as sc
 from taplab.analysis.pipeline import render as cr
 from taplab.analysis.pipeline.runview import RunView
+from taplab.analysis.report_figures import compaction_overview
 from taplab.workflow import store
 from taplab.workflow.errors import TaplabError
-from taplab.workflow.layout import RunLayout
+from taplab.workflow.layout import H5, RunLayout
 from taplab.workflow.rundata import RunData
 
 REPORT_NAME = "report.html"
@@ -143,7 +145,7 @@ def _run_attrs(run: RunData) -> dict[str, Any]:
             out["kept taps"] = f"{taps[0]} … {taps[-1]}"
         return out
     except TaplabError as exc:
-        return {"run.h5": f"unreadable ({exc})"}
+        return {H5: f"unreadable ({exc})"}
 
 
 def _plain(value: Any) -> Any:
@@ -154,9 +156,12 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def collect(root: str | os.PathLike[str]) -> ReportData:
-    """Read params.json, summary.json, the root attributes of run.h5 and every figure."""
-    with RunData(root) as run:
+def collect(root: str | os.PathLike[str], run: RunData | None = None) -> ReportData:
+    """Read params.json, summary.json, the root attributes of run.h5 and every figure.
+
+    ``run`` is the run already open, if any: its notes (a rebuilt run.h5) are shown too.
+    """
+    with contextlib.nullcontext(run) if run is not None else RunData(root) as run:
         layout = run.layout
         data = ReportData(layout.root)
         for attr, path, read in (("params", layout.params, run.params_json),
@@ -398,63 +403,6 @@ def default_scenes(root: Path, size: tuple[int, int] = (800, 800),
 
 
 OVERVIEW_PNG = "report_compaction_overview.png"
-#: Random close packing of monodisperse spheres, the paper's reference for its Fig. 1.
-PHI_RCP = 0.64
-
-
-def compaction_overview(summary: Mapping[str, Any], path: Path) -> Path | None:
-    """Packing fraction against tap number from ``summary["taps"]``, one colour per stage.
-
-    Drawn only by the report and only when no analysis wrote a compaction figure, so that a
-    run whose fits could not be made still shows how it compacted. Log tap axis: compaction
-    under tapping is logarithmic in the tap number (Knight et al., PRE 51, 3957, 1995).
-    """
-    taps = [t for t in summary.get("taps", []) if isinstance(t, Mapping)]
-    rows = [t for t in taps if isinstance(t.get("index"), (int, float))]
-    if not rows:
-        return None
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import matplotlib.ticker
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    stages: list[str] = []
-    for r in rows:
-        if r.get("stage") not in stages:
-            stages.append(r.get("stage"))
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for k, stage in enumerate(stages):
-        sel = [r for r in rows if r.get("stage") == stage]
-        n = [r["index"] for r in sel]
-        amp = sel[0].get("amplitude_m")
-        tag = f"{stage} ({amp * 1e9:.0f} nm)" if isinstance(amp, (int, float)) else str(stage)
-        for key, marker, what in (("phi_bulk", "o", "bulk"), ("phi_surface", "s", "surface")):
-            vals = [r.get(key) for r in sel]
-            if any(isinstance(v, (int, float)) for v in vals):
-                ax.plot(n, [v if isinstance(v, (int, float)) else float("nan") for v in vals],
-                        marker=marker, ls="-", ms=4, color=colours[k % len(colours)],
-                        mfc="none" if what == "surface" else None,
-                        label=f"{tag}, {what}")
-    ax.axhline(PHI_RCP, color="grey", ls="--", lw=1)
-    ax.text(0.01, PHI_RCP, " random close packing 0.64 (paper)", color="grey", fontsize=8,
-            va="bottom", transform=ax.get_yaxis_transform())
-    ax.set_xscale("log")
-    ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
-    ax.xaxis.set_minor_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
-    ax.set_xlabel("tap number n")
-    ax.set_ylabel("packing fraction φ [1]")
-    ax.set_title("compaction, from summary.json (no fitted compaction figure yet)", fontsize=9)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with store.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return path
-
-
 def write_report(root: str | os.PathLike[str], out: str | os.PathLike[str] | None = None,
                  scenes: bool = True, size: tuple[int, int] = (800, 800)) -> Path:
     """Write the report of run ``root``; returns its path (default ``RUN/report.html``).
@@ -472,15 +420,21 @@ def write_report(root: str | os.PathLike[str], out: str | os.PathLike[str] | Non
     """
     root = Path(root)
     notes: list[str] = []
-    if scenes and RunData(root).has_h5:
-        _, notes = default_scenes(root, size)
-    data = collect(root)
-    fitted = [f for f in data.figures if f.group == "Compaction" and f.path.name != OVERVIEW_PNG]
-    if fitted:  # the analyses drew compaction: the report's own stand-in is not needed
-        data.figures = [f for f in data.figures if f.path.name != OVERVIEW_PNG]
-    elif data.summary and compaction_overview(data.summary,
-                                              RunLayout(root).figures / OVERVIEW_PNG):
-        data = collect(root)  # redrawn each time: the run may have grown
+    with RunData(root) as run:
+        if run.has_h5:
+            # a missing or damaged run.h5 is rebuilt here, first: run.notes says so on the page
+            with contextlib.suppress(TaplabError):
+                run.open()
+        if scenes and run.has_h5:
+            _, notes = default_scenes(root, size)
+        data = collect(root, run)
+        fitted = [f for f in data.figures
+                  if f.group == "Compaction" and f.path.name != OVERVIEW_PNG]
+        if fitted:  # the analyses drew compaction: the report's own stand-in is not needed
+            data.figures = [f for f in data.figures if f.path.name != OVERVIEW_PNG]
+        elif data.summary and compaction_overview(data.summary,
+                                                  RunLayout(root).figures / OVERVIEW_PNG):
+            data = collect(root, run)  # redrawn each time: the run may have grown
     data.notes.extend(notes)
     target = Path(out) if out is not None else root / REPORT_NAME
     store.write_text_atomic(target, render_html(data))

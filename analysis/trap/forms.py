@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy import special
 
 
 def trap_exponent(dsigma: float, sigma0: float = 1.0, mu: float = 1.0) -> float:
@@ -57,6 +56,8 @@ def rho_rej_paper(u: ArrayLike, sigma0: float = 1.0, mu: float = 1.0) -> np.ndar
     From :math:`\\int_{u/\\mu}^{\\infty} e^{-s/\\sigma_0}/(\\mu\\sigma_0 s)\\,ds`; it is
     log-singular at ``u = 0`` and integrates to one.
     """
+    from scipy import special
+
     a = mu * sigma0
     return special.exp1(np.asarray(u, float) / a) / a
 
@@ -66,6 +67,8 @@ def rho_rej_tail(u: ArrayLike, sigma0: float = 1.0, mu: float = 1.0) -> np.ndarr
 
     Here ``b = u / (mu sigma0)``.
     """
+    from scipy import special
+
     b = np.asarray(u, float) / (mu * sigma0)
     with np.errstate(invalid="ignore"):
         tail = np.exp(-b) - b * special.exp1(b)

@@ -20,7 +20,6 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg, special
 
 CLOCKS = ("continuous", "taps")
 
@@ -50,6 +49,8 @@ def phi(a: np.ndarray, b: np.ndarray, t: np.ndarray, clock: str) -> np.ndarray:
     as ``(largest mode) x (a ratio in [0, 1] or [0, n])`` so that they are positive and exact
     when ``a`` and ``b`` coincide, for any ``t`` (no cancellation, no overflow).
     """
+    from scipy import special
+
     t = np.asarray(t, float)
     la = _log_factor(a, clock)
     lb = _log_factor(b, clock)
@@ -93,6 +94,8 @@ def spectrum(omega: np.ndarray, p: np.ndarray, conserved: bool = False) -> Spect
     conservation: it is then set to 0, because an absolute round-off of 1e-16 on it would
     show as a mass defect of 1e-16 t at large t.
     """
+    from scipy import linalg
+
     omega = np.asarray(omega, float)
     s = np.sqrt(np.asarray(p, float) * omega)
     mat = np.diag(-omega) + np.outer(s, s)
@@ -206,6 +209,8 @@ def lanczos_reduce(z: np.ndarray, mass: np.ndarray, edges: np.ndarray, n: int
 
 def gauss_from_measure(z: np.ndarray, m: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """``n``-point Gauss rule (nodes, weights summing to one) of the discrete measure ``m``."""
+    from scipy import linalg
+
     centre = np.sum(m * z)
     spread = np.sqrt(np.sum(m * (z - centre) ** 2))
     if spread <= 1e-14 * max(1.0, abs(centre)):
