@@ -94,7 +94,7 @@ def test_scene_facts_come_from_the_parameters(tmp_path):
         assert r.periodic() == (False, True)
     del params["scene"]["beads"]["friction"]
     store.write_json_atomic(run / "params.json", params)
-    with RunData(run) as r, pytest.raises(InputError, match="scene.beads"):
+    with RunData(run) as r, pytest.raises(InputError, match=r"scene\.beads"):
         r.material_params()
 
 
@@ -102,7 +102,7 @@ def test_a_damaged_run_h5_without_segments_says_so(tmp_path):
     run = _run(tmp_path / "a", [("gentle", 5e-8, 2)], kept=[0], params={})
     data = (run / "run.h5").read_bytes()
     (run / "run.h5").write_bytes(data[: len(data) // 2])
-    with pytest.raises(DataError, match="cannot open as HDF5.*none to rebuild it from"):
+    with pytest.raises(DataError, match=r"cannot open as HDF5.*none to rebuild it from"):
         RunData(run).kept_taps()
     (run / "run.h5").unlink()
     with pytest.raises(InputError, match="run it first"):
