@@ -146,37 +146,34 @@ def stage_time(root: Path, first_stage: int = 1) -> float:
 
 def observables(root: Path) -> dict:
     """phi, Z, the pooled f/<f> sample, F per gentle tap and median displacement per tap."""
-    import h5py
     import numpy as np
     from taplab.analysis.dws import relative_displacements
     from taplab.analysis.pipeline.analyze import analyze_run
+    from taplab.workflow.rundata import RunData
 
     analyze_run(root, figures=False)
-    summary = json.loads((root / "summary.json").read_text())
-    taps = summary["taps"]
+    run = RunData(root)
+    taps = run.summary["taps"]
     compact = [t for t in taps if t["stage"] == "compact"]
     gentle = [t for t in taps if t["stage"] == "gentle"]
-    params = json.loads((root / "params.json").read_text())
-    lx = params["scene"]["cell"]["window_x_m"]
+    lx = run.window_size()[0]
     # the model's F: the fraction of the contacts present before a tap that yielded (slid or
     # opened); the "sliding_fraction" column also counts contacts the tap created
     F = [t["yielded_fraction"] for t in gentle if t.get("yielded_fraction") is not None]
     fn_pool, dr_med = [], []
-    with h5py.File(root / "run.h5", "r") as h5:
-        st = h5["states"]
-        last_c = f"{compact[-1]['index']:06d}"
-        g = st[last_c]
-        n = len(g["particles/id"])
-        z = 2.0 * len(g["pairs/id_i"]) / n
+    with run:
+        g = run.state(compact[-1]["index"])
+        n = len(g.read("particles/id"))
+        z = 2.0 * len(g.read("pairs/id_i")) / n
         prev = g
         for t in gentle:
-            cur = st[f"{t['index']:06d}"]
-            fn = np.linalg.norm(cur["pairs/force_normal"][()], axis=1)
+            cur = run.state(t["index"])
+            fn = np.linalg.norm(cur.read("pairs/force_normal"), axis=1)
             fn_pool.append(fn / fn.mean())
-            ia = np.argsort(prev["particles/id"][()])
-            ib = np.argsort(cur["particles/id"][()])
-            x0 = prev["particles/position"][()][ia]
-            x1 = cur["particles/position"][()][ib]
+            ia = np.argsort(prev.read("particles/id"))
+            ib = np.argsort(cur.read("particles/id"))
+            x0 = prev.read("particles/position")[ia]
+            x1 = cur.read("particles/position")[ib]
             dr, _ = relative_displacements(x0, x1, period=lx)
             dr_med.append(float(np.median(np.linalg.norm(dr, axis=1))))
             prev = cur

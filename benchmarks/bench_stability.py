@@ -58,31 +58,31 @@ def _merge(a: dict, b: dict) -> dict:
 
 def health(root: Path) -> dict:
     """Largest overlap / radius over kept states, final phi, final KE / (N m g' d), mean F."""
-    import h5py
     import numpy as np
     from taplab.analysis.pipeline.analyze import analyze_run
+    from taplab.workflow.rundata import RunData
 
-    summary = json.loads((root / "summary.json").read_text())
-    params = json.loads((root / "params.json").read_text())
-    e_scale = params["scene"]["derived"]["energy_scale_j"]
-    n = summary["n_particles"]
-    worst = 0.0
-    with h5py.File(root / "run.h5", "r") as h5:
-        for key in h5["states"]:
-            if int(key) == 0:
+    with RunData(root) as run:
+        summary = run.summary
+        params = run.params
+        e_scale = params["scene"]["derived"]["energy_scale_j"]
+        n = summary["n_particles"]
+        worst = 0.0
+        for g in run.iter_states():
+            if g.key == 0:
                 continue  # the prepared pack (shared with the base case), not this case's taps
-            g = h5["states"][key]
-            if "pairs" not in g or "particles" not in g or not len(g["pairs/overlap"]):
+            if not (g.is_group("pairs") and g.is_group("particles")) \
+                    or not len(g.read("pairs/overlap")):
                 continue
-            r = dict(zip(g["particles/id"][()].tolist(), g["particles/radius"][()].tolist(),
+            r = dict(zip(g.read("particles/id").tolist(), g.read("particles/radius").tolist(),
                          strict=True))
-            ri = np.array([r[i] for i in g["pairs/id_i"][()].tolist()])
-            rj = np.array([r[i] for i in g["pairs/id_j"][()].tolist()])
-            worst = max(worst, float(np.max(g["pairs/overlap"][()] / np.minimum(ri, rj))))
+            ri = np.array([r[i] for i in g.read("pairs/id_i").tolist()])
+            rj = np.array([r[i] for i in g.read("pairs/id_j").tolist()])
+            worst = max(worst, float(np.max(g.read("pairs/overlap") / np.minimum(ri, rj))))
     F = float("nan")
     try:
         analyze_run(root, figures=False)
-        s2 = json.loads((root / "summary.json").read_text())
+        s2 = RunData(root).summary
         vals = [t["yielded_fraction"] for t in s2["taps"]
                 if t["stage"] == "gentle" and t.get("yielded_fraction") is not None]
         F = float(np.mean(vals)) if vals else float("nan")

@@ -9,8 +9,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from taplab.analysis import contact_figures as fig
 from taplab.analysis.contacts import Material
+from taplab.analysis.figures import contacts as fig
 from taplab.workflow import store
 from taplab.workflow.layout import tap_name
 from taplab.workflow.rundata import RunData

@@ -13,8 +13,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from taplab.analysis import aging, dws, fit_figures
+from taplab.analysis import aging, dws
 from taplab.analysis.compaction import fit_compaction, phi_s
+from taplab.analysis.figures import fit as fit_figures
 from taplab.analysis.pipeline import fit_trap, readers
 from taplab.workflow import store
 from taplab.workflow.errors import ConfigError, DataError, InputError, TaplabError

@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from taplab.analysis import fit_figures
+from taplab.analysis.figures import fit as fit_figures
 from taplab.analysis.pipeline.fit import (
     FIT_JSON,
     FitOptions,

@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import Any
 
 from taplab.analysis import scenes as sc
+from taplab.analysis.figures.report import compaction_overview
 from taplab.analysis.pipeline import render as cr
 from taplab.analysis.pipeline.runview import RunView
-from taplab.analysis.report_figures import compaction_overview
 from taplab.workflow import store
 from taplab.workflow.errors import TaplabError
 from taplab.workflow.layout import H5, RunLayout
