@@ -41,7 +41,7 @@ from taplab.analysis import yields as Y
 from taplab.analysis.pipeline import analyze_output, readers
 from taplab.workflow import sweeps
 from taplab.workflow.errors import ConfigError, DataError, InputError, TaplabError
-from taplab.workflow.layout import state_key
+from taplab.workflow.layout import RunLayout, state_key
 from taplab.workflow.packing import phi_bulk, phi_surface
 from taplab.workflow.rundata import RunData
 from taplab.workflow.rundir import holder
@@ -163,7 +163,7 @@ def describe(out: dict, root: str | Path) -> list[str]:
     """The lines ``taplab analyze`` prints about one run (``out`` of :func:`analyze_run`)."""
     n_taps = sum(1 for t in out["taps"] if t.get("sliding_fraction") is not None)
     lines = [f"analysed {out['n_states']} rest states, {n_taps} taps with a yield fraction; "
-             f"results in {RunData(root).layout.h5}"]
+             f"results in {RunLayout(Path(root)).h5}"]
     for amp, row in out["per_amplitude"].items():
         lines.append(f"  amplitude {amp} m: {row['n_taps']} taps, mean F = "
                      f"{row['mean_F']:.4g}, dsigma/<f_n> = {row['dsigma']:.3g}")
