@@ -15,14 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from taplab.analysis.contacts import Material
-from taplab.analysis.dumps import PAIR_KEYWORDS, iter_custom, iter_local
-from taplab.analysis.yields import (
-    ContactState,
-    binomial_interval,
-    detect_yields,
-    omega_y,
-    pair_keys,
-)
+from taplab.analysis.yield_stats import binomial_interval, omega_y
+from taplab.analysis.yields import ContactState, detect_yields, pair_keys
+from taplab.workflow.dumps import PAIR_KEYWORDS, iter_custom, iter_local
 
 DATA = Path(__file__).parent / "data" / "pack"
 MATERIAL = Material(1e8, 0.25, 0.5)  # as in pack.in

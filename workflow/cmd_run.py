@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 from pathlib import Path
+
+from taplab.workflow.errors import InputError
+from taplab.workflow.runner import RunOptions, run_file
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,60 +41,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=main)
 
 
-def default_out(name: str, hashes: list[str]) -> Path:
-    from taplab.workflow.protocol import digest
-
-    key = hashes[0] if len(hashes) == 1 else digest(hashes)
-    return Path("runs") / f"{name}-{key[:8]}"
-
-
 def main(args: argparse.Namespace) -> int:
-    import json
-    import os
-    import sys
-
-    from taplab.workflow import protocol, replicas
-    from taplab.workflow.errors import InputError
-    from taplab.workflow.runner import Runner, RunOptions
-
+    """Run ``taplab run``; prints one JSON line per run directory."""
     # argparse hands '--np=--' through as [] without calling type=int
     for name in ("np", "replicas"):
         value = getattr(args, name)
         if not isinstance(value, int) or value < 1:
             raise InputError(f"--{name}", value, "an integer >= 1")
-    n = args.replicas
-    if args.replica is not None and not 1 <= args.replica <= n:
-        raise InputError("--replica", args.replica, f"an integer in [1, {n}] (--replicas {n})")
-    cores = os.cpu_count() or 1
-    jobs = args.jobs if args.jobs is not None else max(1, min(n, cores // args.np))
-    replicas.check_jobs(jobs, args.np, args.force_jobs, cores)
-    found = protocol.read_variants(args.protocol)
-    base_name = found[0][1].name.split("[")[0]
-    if n > 1:
-        hashes = [p.run_hash() for _, v in found for _, p in replicas.members(v, n)]
-    else:
-        hashes = [p.run_hash() for _, p in found]
-    out = args.out or default_out(base_name, hashes)
-    runs: list[tuple[Path, protocol.Protocol]] = []
-    for label, proto in found:
-        target = out / label if label else out
-        if n == 1:
-            runs.append((target, proto))
-            continue
-        replicas.write_manifest(target, proto, n)
-        for k, (rlabel, rproto) in enumerate(replicas.members(proto, n), start=1):
-            if args.replica is None or args.replica == k:
-                runs.append((target / rlabel, rproto))
-
-    def run_one(proto, target, on_tap):
-        opts = RunOptions(np=args.np, binary=args.liggghts, keep_dumps=args.keep_dumps,
-                          progress=not args.quiet and jobs == 1 and len(runs) == 1,
-                          on_tap=on_tap)
-        return Runner(proto, target, opts).run()
-
-    summaries = replicas.run_set(runs, run_one, jobs,
-                                 progress=not args.quiet and (jobs > 1 or len(runs) > 1))
-    for (target, _), summary in zip(runs, summaries, strict=True):
+    opts = RunOptions(np=args.np, binary=args.liggghts, keep_dumps=args.keep_dumps,
+                      progress=not args.quiet)
+    done = run_file(args.protocol, args.out, opts, replicas=args.replicas, jobs=args.jobs,
+                    only=args.replica, force_jobs=args.force_jobs)
+    for target, summary in done:
         last = summary["taps"][-1] if summary["taps"] else {}
         print(json.dumps({"out": str(target), "status": summary["status"],
                           "n_particles": summary["n_particles"], "taps": len(summary["taps"]),

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import jinja2
-from taplab.analysis.dumps import PAIR_KEYWORDS, WALL_KEYWORDS
+from taplab.workflow.dumps import PAIR_KEYWORDS, WALL_KEYWORDS
 from taplab.workflow.protocol import Prepare, Protocol, TapStage, stage_modulus
 from taplab.workflow.scene import Scene
 

@@ -10,9 +10,11 @@ else ``~/.cache/taplab/stages``. Files are hard-linked when cache and run share 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import shutil
 import threading
+from importlib import resources
 from pathlib import Path
 
 COMPLETE = "COMPLETE"
@@ -20,8 +22,6 @@ COMPLETE = "COMPLETE"
 
 def code_key() -> str:
     """Digest of the deck templates: a cached stage is only reused by the same decks."""
-    import hashlib
-    from importlib import resources
 
     h = hashlib.sha256()
     root = resources.files("taplab.inputs") / "templates"
