@@ -158,8 +158,8 @@ def observables(root: Path) -> dict:
     gentle = [t for t in taps if t["stage"] == "gentle"]
     lx = run.window_size()[0]
     # the model's F: the fraction of the contacts present before a tap that yielded (slid or
-    # opened); the "sliding_fraction" column also counts contacts the tap created
-    F = [t["yielded_fraction"] for t in gentle if t.get("yielded_fraction") is not None]
+    # opened), each counted once
+    F = [t["sliding_fraction"] for t in gentle if t.get("sliding_fraction") is not None]
     fn_pool, dr_med = [], []
     with run:
         g = run.state(compact[-1]["index"])

@@ -83,8 +83,8 @@ def health(root: Path) -> dict:
     try:
         analyze_run(root, figures=False)
         s2 = RunData(root).summary
-        vals = [t["yielded_fraction"] for t in s2["taps"]
-                if t["stage"] == "gentle" and t.get("yielded_fraction") is not None]
+        vals = [t["sliding_fraction"] for t in s2["taps"]
+                if t["stage"] == "gentle" and t.get("sliding_fraction") is not None]
         F = float(np.mean(vals)) if vals else float("nan")
     except Exception as exc:  # analysis of a broken pack is itself a finding
         F = float("nan")

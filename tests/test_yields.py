@@ -112,7 +112,15 @@ def test_strong_tap_slides_many(states):
     assert ev.yield_fraction > 0.5
     assert ev.slid_before.sum() > 300 and ev.lost.sum() > 10 and ev.created.sum() > 10
     assert ev.slid.sum() == ev.slid_before.sum()  # the same contacts, seen from either state
-    assert ev.yielded_fraction <= 1.0 < ev.yield_fraction  # created contacts count in F only
+    # F counts each old contact once: at most 1, however many contacts the tap created
+    n_old = ev.lost.sum() + ev.slid_before.sum()
+    assert ev.yield_fraction == pytest.approx(n_old / ev.n_before, abs=1e-15)
+    assert ev.yield_fraction <= 1.0 and ev.created_fraction > 0
+    assert ev.created_fraction == pytest.approx(ev.created.sum() / ev.n_after, abs=1e-15)
+    # by absolute slip: lost count at every threshold, and the fraction falls as it grows
+    by = ev.fraction_by_slip_m()
+    assert list(by) == ["1e-10", "1e-09", "1e-08"]
+    assert ev.lost.sum() / ev.n_before <= by["1e-08"] <= by["1e-09"] <= by["1e-10"] <= 1.0
     # beads turned by up to ~0.1 rad: some verdicts rest on a linearisation past its range
     assert 0 < ev.n_uncertain < ev.slid_before.sum()
 
@@ -278,7 +286,7 @@ def test_yield_fraction_grows_with_tap_amplitude(deck_run, tmp_path):
     # the restart carries the contact springs: state 0 is the settled state of pack.in
     assert np.array_equal(st[0].pairs["history"], load_state(0, deck_run).pairs["history"])
     ev = [detect_yields(st[k], st[k + 1], MATERIAL) for k in range(3)]
-    yielded = np.array([e.yielded_fraction for e in ev])
+    yielded = np.array([e.yield_fraction for e in ev])
     # seen: 0.002, 0.38, 0.83 - a tap of 1e-11 m (a tenth of the springs' elastic range
     # mu F_n / k_t ~ 1e-10 m) slides almost nothing, 1e-9 m slides most
     assert yielded[0] < 0.01

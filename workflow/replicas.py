@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -116,8 +117,6 @@ class SetProgress:
         self._lock = threading.Lock()
         self.bar = None
         if self.enabled:
-            import sys
-
             from tqdm import tqdm
 
             self.bar = tqdm(total=self.total, unit="tap", dynamic_ncols=True, file=sys.stderr,

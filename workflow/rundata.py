@@ -223,6 +223,27 @@ class RunData:
             raise InputError("scene.beads", str(exc), "youngs_modulus_pa, poisson_ratio and "
                              "friction as numbers", str(self.layout.params)) from None
 
+    def modulus_at(self, tap: int) -> float:
+        """Young's modulus [Pa] the beads had at the rest state after tap ``tap``.
+
+        A stage may have its own modulus (``youngs_modulus_used_pa`` of its entry in
+        ``params.json``); tap 0 is the prepared pack's, stage 0. Falls back on the scene's.
+        """
+        base = self.material_params().youngs_modulus_pa
+        stages = self.params.get("stages")
+        taps = self.taps
+        stage_index = 0
+        if tap > 0 and "index" in taps and "stage_index" in taps:
+            hit = np.nonzero(np.asarray(taps["index"], dtype=np.int64) == tap)[0]
+            if hit.size:
+                stage_index = int(np.asarray(taps["stage_index"])[hit[0]])
+        if isinstance(stages, list) and 0 <= stage_index < len(stages):
+            entry = stages[stage_index]
+            used = entry.get("youngs_modulus_used_pa") if isinstance(entry, dict) else None
+            if isinstance(used, (int, float)) and not isinstance(used, bool):
+                return float(used)
+        return base
+
     def youngs_moduli(self) -> tuple[float | None, float | None]:
         """The simulated (softened) and the real Young's modulus [Pa], ``None`` if unknown."""
         beads = self.beads()

@@ -144,10 +144,10 @@ def omega_y(path: str | Path, results: Sequence[tuple[str, object]]) -> Path:
 
 
 def yield_fraction(path: str | Path, tap: np.ndarray, fraction: np.ndarray,
-                   stage: np.ndarray | None = None, yielded: np.ndarray | None = None) -> Path:
+                   stage: np.ndarray | None = None, created: np.ndarray | None = None) -> Path:
     """F per tap on log-log axes (the paper's aging: F decays as the inverse of tau).
 
-    ``yielded`` (lost + slid, without the created contacts) is drawn dashed if given.
+    ``created`` (contacts a tap created, over the contacts after it) is drawn dashed if given.
     """
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4.2))
@@ -159,11 +159,11 @@ def yield_fraction(path: str | Path, tap: np.ndarray, fraction: np.ndarray,
         ok = sel & np.isfinite(fraction) & (fraction > 0)
         line = ax.plot(tap[ok], fraction[ok], "o-", ms=3,
                        label=str(s) if s is not None else None)
-        if yielded is not None:
-            y = np.asarray(yielded, float)
+        if created is not None:
+            y = np.asarray(created, float)
             okk = sel & np.isfinite(y) & (y > 0)
             ax.plot(tap[okk], y[okk], "s--", ms=2, lw=0.8, color=line[0].get_color(),
-                    label="_yielded")
+                    label="_created")
         zero = sel & (fraction == 0)
         if zero.any():
             ax.plot(tap[zero], np.full(zero.sum(), ax.get_ylim()[0]), "v", ms=4)
@@ -171,7 +171,7 @@ def yield_fraction(path: str | Path, tap: np.ndarray, fraction: np.ndarray,
     ax.set_yscale("log")
     ax.set_xlabel("tap [1]")
     ax.set_ylabel(r"yield fraction $F$ per tap [1]")
-    ax.set_title("(lost + created + slid) / contacts; dashed: (lost + slid) / contacts",
+    ax.set_title("F = (lost + slid) / contacts before; dashed: created / contacts after",
                  fontsize=9)
     if stage is not None:
         ax.legend(fontsize=8)
@@ -232,3 +232,35 @@ def _save(fig, path) -> Path:
 
     plt.close(fig)
     return path
+
+
+def slip_distribution(path: str | Path, edges: np.ndarray, hist: dict, stage: np.ndarray,
+                      n_before: np.ndarray, thresholds: tuple[float, ...]) -> Path:
+    """Fraction of the old contacts that yielded by more than a slip s, against s, per stage.
+
+    Lost contacts count at every s (as in F). One curve per stage, the mean over its taps:
+    a null tap's curve lies far below a gentle tap's wherever the slips are the drive's.
+    The vertical lines are the absolute thresholds of ``sliding_fraction_by_slip_m``.
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    counts = np.asarray(hist["counts"], float)
+    above_each = (np.cumsum(counts[:, ::-1], axis=1)[:, ::-1] + hist["above"][:, None]
+                  + hist["lost"][:, None])
+    frac = above_each / np.maximum(np.asarray(n_before, float)[:, None], 1.0)
+    for s in np.unique(stage):
+        sel = np.asarray(stage) == s
+        mean = frac[sel].mean(axis=0)
+        ok = mean > 0
+        ax.step(edges[:-1][ok], mean[ok], where="post",
+                label=f"{s} ({int(sel.sum())} taps)")
+    for t in thresholds:
+        ax.axvline(t, color="grey", lw=0.7, ls=":")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("slip s [m]")
+    ax.set_ylabel("fraction of contacts lost or slipped > s [1]")
+    ax.set_title("what counts as a yield: slips of the contacts, per stage", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)

@@ -117,7 +117,7 @@ def analyze_run(root: str | Path, options: AnalyzeOptions | None = None,
     material = readers.material(run)
     ctol, stol = opts.tolerances()
     with run:
-        per_state, per_tap = _records(run, material, ctol, stol)
+        per_state, per_tap, skipped = _records(run, ctol, stol)
         probe_amp = run.stage_amplitude(run.probing_stage())
     if not per_state:
         raise DataError(f"{run.layout.h5}: no kept state holds pair contacts")
@@ -127,10 +127,14 @@ def analyze_run(root: str | Path, options: AnalyzeOptions | None = None,
         probe_amp = None  # taps without amplitudes: their one group is the probe
     probe = {"amplitude": probe_amp, **amps[probe_amp]} if probe_amp in amps else None
     analyze_output.write_h5(run, per_state, per_tap, amps, probe, sigma0, material, ctol, stol)
-    out = analyze_output.write_summary(run, per_state, per_tap, amps, sigma0)
+    out = analyze_output.write_summary(run, per_state, per_tap, amps, sigma0, probe_amp)
     if opts.figures:
         analyze_output.figures(run.layout.figures, per_state, per_tap, amps, material)
     out["notes"] = list(run.notes)
+    if skipped:
+        out["notes"].append(f"no yield fraction for tap(s) {', '.join(map(str, skipped))}: "
+                            "the modulus changed between the two states (a re-settle, not "
+                            "a tap)")
     return out
 
 
@@ -174,9 +178,14 @@ def describe(out: dict, root: str | Path) -> list[str]:
 # --------------------------------------------------------------------------- per state, per tap
 
 
-def _records(run: RunData, material: C.Material, ctol: float, stol: float
-             ) -> tuple[list[dict], list[dict]]:
-    """Statistics of every kept state with contacts, and the yields of consecutive ones."""
+def _records(run: RunData, ctol: float, stol: float
+             ) -> tuple[list[dict], list[dict], list[int]]:
+    """Statistics of every kept state with contacts, and the yields of consecutive ones.
+
+    Each state is read with the modulus of its stage. Two consecutive states of different
+    moduli are not compared (the spring ranges differ; the pack re-settled between them):
+    their taps are returned as skipped.
+    """
     taps = run.taps
     if not run.kept_taps():
         raise DataError(f"{run.layout.h5}: no kept state under /states")
@@ -188,10 +197,11 @@ def _records(run: RunData, material: C.Material, ctol: float, stol: float
                 amp_of[int(idx)] = float(taps["amplitude_m"][k])
             if "stage" in taps:
                 stage_of[int(idx)] = str(taps["stage"][k])
-    per_state, per_tap = [], []
+    per_state, per_tap, skipped = [], [], []
     prev = prev_tap = None
     for sv in run.iter_states():
         tap = sv.tap
+        material = readers.material(run, tap)
         if not sv.is_group("pairs"):
             # a state kept without its contacts breaks the chain of yields
             if prev is not None:
@@ -209,15 +219,20 @@ def _records(run: RunData, material: C.Material, ctol: float, stol: float
                 raise DataError(f"{run.layout.h5}: snapshot /{state_key(sv.key)}: {exc}"
                                 ) from None
             rec = _state_record(material, state, tap, ctol, window)
+        rec["modulus"] = material.youngs_modulus
         per_state.append(rec)
         if (prev is not None and state is not None and prev.get("state") is not None
                 and tap == prev_tap + 1):
-            ev = Y.detect_yields(prev["state"], state, material, tolerance=stol)
-            per_tap.append(_tap_record(ev, prev, rec, tap, amp_of.get(tap), stage_of.get(tap)))
+            if prev["modulus"] != rec["modulus"]:
+                skipped.append(tap)
+            else:
+                ev = Y.detect_yields(prev["state"], state, material, tolerance=stol)
+                per_tap.append(_tap_record(ev, prev, rec, tap, amp_of.get(tap),
+                                           stage_of.get(tap)))
         if prev is not None:
             prev.pop("state", None)  # positions are only needed by the next tap
         prev, prev_tap = rec, tap
-    return per_state, per_tap
+    return per_state, per_tap, skipped
 
 
 def _state_record(material: C.Material, state: Y.ContactState, tap: int, ctol: float,

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 from taplab.analysis.contacts import Material
 from taplab.analysis.figures import contacts as fig
+from taplab.analysis.yields import SLIP_THRESHOLDS_M as Y_THRESHOLDS
+from taplab.analysis.yields import threshold_key
 from taplab.workflow import store
 from taplab.workflow.layout import tap_name
 from taplab.workflow.rundata import RunData
@@ -66,17 +68,24 @@ def write_h5(run: RunData, per_state: list[dict], per_tap: list[dict], amps: dic
             store.put(g, "created", ev.created, "1", "contacts of this state, new")
             store.put(g, "lost", ev.lost, "1", "contacts of the previous state, gone")
             store.put(g, "slip", ev.slip, "1", "slip / (mu F_n / k_t), previous state")
+            if ev.slip_m is not None:
+                store.put(g, "slip_m", ev.slip_m, "m", "slip as a length, previous state")
             for k, v in ev.summary().items():
-                g.attrs[k] = v
+                if isinstance(v, dict):  # by-threshold fractions: one attribute each
+                    for kk, vv in v.items():
+                        g.attrs[f"{k}[{kk}]"] = vv
+                else:
+                    g.attrs[k] = v
             g.attrs["amplitude_m"] = np.nan if rec["amplitude"] is None else rec["amplitude"]
         y = an.require_group("yields")
         store.put(y, "tap", [r["tap"] for r in per_tap], "1")
         store.put(y, "yield_fraction", [r["F"] for r in per_tap], "1",
-                  "(lost + created + slid) / contacts before the tap")
-        store.put(y, "yielded_fraction", [r["summary"]["yielded_fraction"] for r in per_tap],
-                  "1", "(lost + slid) / contacts before the tap")
-        for name in ("lost", "created", "slid", "n_before"):
+                  "(lost + slid) / contacts before the tap")
+        store.put(y, "created_fraction", [r["summary"]["created_fraction"] for r in per_tap],
+                  "1", "created / contacts after the tap")
+        for name in ("lost", "created", "slid", "n_before", "n_after"):
             store.put(y, name, [r["summary"][name] for r in per_tap], "1")
+        _write_slip_histogram(an, per_tap)
         for i, (amp, row) in enumerate(amps.items()):
             om, rej = row["omega"], row["rej"]
             g = an.require_group(f"omega_y/A{i}")
@@ -129,8 +138,70 @@ def _write_probe(y, an, probe: dict, per_state: list[dict]) -> None:
     store.put(f, "counts", np.array([np.histogram(r["forces"].fn, edges)[0] for r in keep]), "1")
 
 
+#: Bins of the slip histogram: 4 per decade from 1e-15 m (below the kinematic noise of a
+#: dumped state) to 1e-5 m (a fifth of a bead); slips outside are counted apart.
+SLIP_EDGES_M = np.logspace(-15, -5, 41)
+
+
+def slip_histogram(per_tap: list[dict]) -> dict[str, np.ndarray]:
+    """Per tap: counts of the old contacts' slips (m) in :data:`SLIP_EDGES_M`, and those
+    below and above them and lost."""
+    counts, below, above, lost = [], [], [], []
+    for rec in per_tap:
+        ev = rec["events"]
+        s_m = ev.slip_m if ev.slip_m is not None else np.full(ev.n_before, np.nan)
+        kept = s_m[np.isfinite(s_m)]
+        counts.append(np.histogram(kept, SLIP_EDGES_M)[0])
+        below.append(int(np.sum(kept < SLIP_EDGES_M[0])))
+        above.append(int(np.sum(kept >= SLIP_EDGES_M[-1])))
+        lost.append(int(ev.lost.sum()))
+    n_bins = len(SLIP_EDGES_M) - 1
+    return {"tap": np.array([r["tap"] for r in per_tap], dtype=np.int64),
+            "counts": np.array(counts, dtype=np.int64).reshape(len(per_tap), n_bins),
+            "below": np.array(below, dtype=np.int64), "above": np.array(above, dtype=np.int64),
+            "lost": np.array(lost, dtype=np.int64)}
+
+
+def _write_slip_histogram(an, per_tap: list[dict]) -> None:
+    h = slip_histogram(per_tap)
+    g = an.require_group("slip_histogram")
+    store.put(g, "edges", SLIP_EDGES_M, "m", "bin edges of the slip of the old contacts")
+    store.put(g, "tap", h["tap"], "1")
+    store.put(g, "counts", h["counts"], "1", "contacts per slip bin, one row per tap")
+    for name, desc in (("below", "slips below the first edge (incl. 0)"),
+                       ("above", "slips above the last edge"), ("lost", "contacts lost")):
+        store.put(g, name, h[name], "1", desc)
+
+
+def controls(per_tap: list[dict], probe_amplitude: float | None) -> dict:
+    """The null-tap control beside the probing taps: F and its absolute-slip fractions.
+
+    A null tap (amplitude 0: the tap's duration with the cell at rest) slides only what was
+    still moving; a gentle tap's F must stand far above it for F to be the tap's.
+    """
+    def block(recs: list[dict]) -> dict:
+        if not recs:
+            return {"n_taps": 0}
+        F = np.array([r["F"] for r in recs], float)
+        keys = recs[0]["summary"]["sliding_fraction_by_slip_m"].keys()
+        return {"n_taps": len(recs), "taps": [r["tap"] for r in recs],
+                "mean_F": float(np.nanmean(F)),
+                "sem_F": float(np.nanstd(F, ddof=1) / np.sqrt(len(F))) if len(F) > 1 else None,
+                "mean_sliding_fraction_by_slip_m": {
+                    k: float(np.nanmean([r["summary"]["sliding_fraction_by_slip_m"][k]
+                                         for r in recs])) for k in keys}}
+
+    null = [r for r in per_tap if r["amplitude"] == 0.0]
+    probe = [r for r in per_tap if probe_amplitude is not None
+             and r["amplitude"] == probe_amplitude]
+    out = {"null": block(null), "probe": block(probe), "probe_amplitude_m": probe_amplitude}
+    if null and probe and out["probe"]["mean_F"] > 0:
+        out["null_over_probe_F"] = out["null"]["mean_F"] / out["probe"]["mean_F"]
+    return out
+
+
 def write_summary(run: RunData, per_state: list[dict], per_tap: list[dict], amps: dict,
-                  sigma0: float) -> dict:
+                  sigma0: float, probe_amplitude: float | None = None) -> dict:
     """Fill the yield fractions and contact statistics of summary.json; return the headline."""
     summary = run.summary
     taps = summary.get("taps") or []
@@ -142,10 +213,13 @@ def write_summary(run: RunData, per_state: list[dict], per_tap: list[dict], amps
             continue
         rec = by_tap.get(int(idx))
         row["sliding_fraction"] = None if rec is None else rec["F"]
+        row.pop("yielded_fraction", None)  # written by older versions: now sliding_fraction
         if rec is not None:
-            row["n_contacts_before"] = rec["summary"]["n_before"]
-            row["yield_uncertain"] = rec["summary"]["n_uncertain"]
-            row["yielded_fraction"] = rec["summary"]["yielded_fraction"]
+            sm = rec["summary"]
+            row["n_contacts_before"] = sm["n_before"]
+            row["yield_uncertain"] = sm["n_uncertain"]
+            row["created_fraction"] = sm["created_fraction"]
+            row["sliding_fraction_by_slip_m"] = sm["sliding_fraction_by_slip_m"]
         st = by_state.get(int(idx))
         if st is not None:
             for k in ("phi_surface", "phi_bulk"):
@@ -161,14 +235,17 @@ def write_summary(run: RunData, per_state: list[dict], per_tap: list[dict], amps
                         "omega_amplitude": v["omega"].amplitude,
                         "dsigma_paper": v["omega"].dsigma_paper}
                for a, v in amps.items()}
+    ctl = controls(per_tap, probe_amplitude)
     summary["contacts"] = {
         "sigma0_N": sigma0,
         "first_state": {"tap": per_state[0]["tap"], **first.summary()},
         "last_state": {"tap": per_state[-1]["tap"], **last.summary()},
         "per_amplitude": per_amp,
+        "controls": ctl,
     }
     run.write_summary(summary)
-    return {"n_states": len(per_state), "taps": taps, "per_amplitude": per_amp}
+    return {"n_states": len(per_state), "taps": taps, "per_amplitude": per_amp,
+            "controls": ctl}
 
 
 def _write_taps_table(h5, per_tap: list[dict]) -> None:
@@ -177,15 +254,26 @@ def _write_taps_table(h5, per_tap: list[dict]) -> None:
         return
     index = np.asarray(h5["taps"]["index"][()], int)
     by_tap = {r["tap"]: r for r in per_tap}
-    F = np.array([by_tap[i]["F"] if i in by_tap else np.nan for i in index])
-    n = np.array([by_tap[i]["summary"]["n_before"] if i in by_tap else np.nan for i in index])
-    Y = np.array([by_tap[i]["summary"]["yielded_fraction"] if i in by_tap else np.nan
-                  for i in index])
-    store.put(h5["taps"], "sliding_fraction", F, "1",
-              "(lost + created + slid) / contacts before the tap")
-    store.put(h5["taps"], "yielded_fraction", Y, "1",
+
+    def column(get) -> np.ndarray:
+        return np.array([get(by_tap[i]) if i in by_tap else np.nan for i in index], float)
+
+    store.put(h5["taps"], "sliding_fraction", column(lambda r: r["F"]), "1",
               "(lost + slid) / contacts before the tap: the trap model's F")
-    store.put(h5["taps"], "n_contacts", n, "1", "contacts before the tap")
+    store.put(h5["taps"], "created_fraction",
+              column(lambda r: r["summary"]["created_fraction"]), "1",
+              "contacts the tap created / contacts after it")
+    store.put(h5["taps"], "n_contacts", column(lambda r: r["summary"]["n_before"]), "1",
+              "contacts before the tap")
+    if "yielded_fraction" in h5["taps"]:
+        del h5["taps"]["yielded_fraction"]  # older analyses: now sliding_fraction
+    thresholds = Y_THRESHOLDS
+    by_slip = np.array([[by_tap[i]["summary"]["sliding_fraction_by_slip_m"].get(
+        threshold_key(t), np.nan) if i in by_tap else np.nan for t in thresholds]
+        for i in index], float).reshape(len(index), len(thresholds))
+    store.put(h5["taps"], "sliding_fraction_by_slip_m", by_slip, "1",
+              "(lost + old contacts that slipped more than the threshold) / contacts before")
+    h5["taps"]["sliding_fraction_by_slip_m"].attrs["thresholds_m"] = np.array(thresholds)
 
 
 def figures(d: Path, per_state: list[dict], per_tap: list[dict], amps: dict,
@@ -209,7 +297,11 @@ def figures(d: Path, per_state: list[dict], per_tap: list[dict], amps: dict,
         fig.yield_fraction(d / "contacts_yield_fraction.png", [r["tap"] for r in per_tap],
                            [r["F"] for r in per_tap],
                            np.array([str(r["stage"]) for r in per_tap]),
-                           [r["summary"]["yielded_fraction"] for r in per_tap])
+                           [r["summary"]["created_fraction"] for r in per_tap])
+        fig.slip_distribution(d / "contacts_slip.png", SLIP_EDGES_M, slip_histogram(per_tap),
+                              np.array([str(r["stage"]) for r in per_tap]),
+                              np.array([r["summary"]["n_before"] for r in per_tap]),
+                              Y_THRESHOLDS)
         fig.omega_y(d / "contacts_omega_y.png",
                     [(f"A = {a} m" if a is not None else "taps", v["omega"])
                      for a, v in amps.items()])

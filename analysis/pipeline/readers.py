@@ -17,15 +17,19 @@ from taplab.workflow.layout import state_key
 from taplab.workflow.rundata import RunData, StateView
 
 
-def material(run: RunData) -> Material:
+def material(run: RunData, tap: int | None = None) -> Material:
     """The bead material of a run, from ``scene.beads`` of its parameters.
+
+    With ``tap``, the modulus is the one of the stage that state belongs to (a stage may
+    run at its own modulus: :meth:`~taplab.workflow.rundata.RunData.modulus_at`).
 
     Raises
     ------
     InputError
         When the parameters lack the Young's modulus, Poisson ratio or friction.
     """
-    return Material(*run.material_params())
+    e, nu, mu = run.material_params()
+    return Material(run.modulus_at(tap) if tap is not None else e, nu, mu)
 
 
 def contact_state(state: StateView, period: np.ndarray | None = None) -> ContactState:
@@ -78,9 +82,9 @@ def rest_states(run: RunData) -> list[RestState]:
 def dem_contacts(run: RunData, stage: str) -> tuple[DEMContacts | None, list[str]]:
     """Collect the trap model's inputs of the probing stage from a run ``taplab analyze`` read.
 
-    ``F`` per tap is ``/taps/yielded_fraction`` (lost + slid over the contacts before the
-    tap: the model's F, whose contacts are renewed, not created), else
-    ``/taps/sliding_fraction``, of the stage's taps (``t_w`` = gentle taps before it),
+    ``F`` per tap is ``/taps/sliding_fraction`` (lost + slid over the contacts before the
+    tap: the model's F, whose contacts are renewed, not created) of the stage's taps
+    (``t_w`` = gentle taps before it),
     counted on ``/taps/n_contacts`` contacts when recorded, else on the mean
     number of pair contacts of the kept states. The per-depth statistics are read from
     ``/analysis/yields`` (``depth_edges``, ``n_in_bin``, ``n_yielded``, ``rho_rej``,
@@ -90,7 +94,7 @@ def dem_contacts(run: RunData, stage: str) -> tuple[DEMContacts | None, list[str
     """
     taps = run.taps
     msgs: list[str] = []
-    column = "yielded_fraction" if "yielded_fraction" in taps else "sliding_fraction"
+    column = "sliding_fraction"
     if column not in taps or "index" not in taps or "stage" not in taps:
         return None, ["/taps/sliding_fraction missing: run `taplab analyze` first"]
     st = np.asarray(taps["stage"]) == stage
@@ -100,12 +104,10 @@ def dem_contacts(run: RunData, stage: str) -> tuple[DEMContacts | None, list[str
     idx, F = idx[order], F[order]
     tw = idx - idx[0]
     ok = np.isfinite(F)
-    over = int(np.sum(F[ok] > 1))
-    if over:
-        msgs.append(f"{column} > 1 in {over} taps of stage {stage!r} (max "
-                    f"{np.nanmax(F):.3g}): clipped to 1; the yield count of those taps "
-                    "exceeds the contacts it was normalised by")
-        F = np.where(np.isfinite(F), np.minimum(F, 1.0), F)
+    if np.any(F[ok] > 1):
+        # a run analysed before the fraction counted each old contact once
+        raise DataError(f"{run.layout.h5}: /taps/{column} exceeds 1 (max {np.nanmax(F):.3g}): "
+                        "it was written by an older taplab analyze; run taplab analyze again")
     if ok.sum() < 3:
         return None, [f"only {int(ok.sum())} taps of stage {stage!r} with a sliding fraction"]
     if "n_contacts" in taps:
