@@ -233,6 +233,9 @@ def render_taps(proto: Protocol, stage_index: int, first_tap: int, last_tap: int
     comoving = scene.fluid.kind == "water" and scene.fluid.comoving
     phases = [_phase_context(ph) for ph in vib.phases(st.amplitude_m)]
     dt = ctx["dt"]
+    e_prev, e_new = stage_modulus(proto, stage_index - 1), stage_modulus(proto, stage_index)
+    resettle = first_segment and e_prev != e_new
+    ramp = modulus_ramp(e_prev, e_new) if resettle else []
     ctx.update({
         "restart_in": restart_in, "stage_kind": st.kind, "first_tap": first_tap,
         "last_tap": last_tap, "amplitude": st.amplitude_m, "cycles": vib.cycles,
@@ -242,11 +245,25 @@ def render_taps(proto: Protocol, stage_index: int, first_tap: int, last_tap: int
         "density_ratio": scene.fluid.density_ratio(scene.beads),
         "particle_cond": _condition(keep_particles, first_tap, last_tap),
         "contact_cond": contact_cond,
-        "resettle": first_segment and stage_modulus(proto, stage_index) != stage_modulus(
-            proto, stage_index - 1),
+        "resettle": resettle,
+        "resettle_moduli": [[_g(e)] * ctx["n_types"] for e in ramp],
+        "previous_modulus": stage_modulus(proto, stage_index - 1),
         "resettle_checks": max(1, math.ceil(st.settle_max_s / (ctx["check_steps"] * dt))),
     })
     return environment().get_template("taps.in.j2").render(**ctx)
+
+
+#: Largest factor by which the modulus changes in one step of a re-settle. Switched at once
+#: from 10 MPa to 63 GPa the overlaps hold 6300 x their elastic energy and the pack blows up
+#: (seen: kinetic energy 1e-9 J, beads lost); in factors of 2 each step releases at most the
+#: energy the contacts held, which the drag and the contact damping take out in ~0.5 ms.
+RAMP_FACTOR = 2.0
+
+
+def modulus_ramp(e_from: float, e_to: float, factor: float = RAMP_FACTOR) -> list[float]:
+    """Moduli of a geometric ramp from ``e_from`` (excluded) to ``e_to`` (included)."""
+    n = max(1, math.ceil(abs(math.log(e_to / e_from)) / math.log(factor) - 1e-9))
+    return [e_from * (e_to / e_from) ** (k / n) for k in range(1, n)] + [e_to]
 
 
 def _phase_context(ph) -> dict[str, Any]:
