@@ -49,7 +49,7 @@ def test_smooth_taps_start_and_end_at_rest(envelope, waveform, harmonics, cycles
 def test_the_unwindowed_drive_kicks_the_cell_at_both_ends():
     vib = Vibration(waveform="square", harmonics=1, cycles=4, envelope="none")
     (_, start), *_, (_, end) = _ends_and_joints(vib)
-    # a bare series starts at full speed 4 A w / pi (0.25 mm/s at 50 nm, 1 kHz)
+    # a bare series starts at full speed 4 A w / pi (0.4 mm/s at 50 nm, 1 kHz)
     assert start[1] == pytest.approx(4 * A * W / math.pi, rel=1e-12)
     assert end[1] == pytest.approx(4 * A * W / math.pi, rel=1e-9)
 

@@ -124,15 +124,15 @@ def test_amplitude_beyond_a_quarter_diameter_is_refused():
         protocol.from_dict(_with("stages[1].amplitude_m", 1e-4))
 
 
-def test_readme_key_table_is_the_generated_one():
+def test_the_documented_key_table_is_the_generated_one():
     from pathlib import Path
 
     from taplab.workflow.keys import markdown
 
-    text = (Path(__file__).parents[1] / "README.md").read_text()
+    text = (Path(__file__).parents[1] / "docs" / "protocols.md").read_text()
     table = text.split("<!-- keys:start (generated: taplab protocols --keys) -->\n")[1]
     assert table.split("\n<!-- keys:end -->")[0] == markdown(), (
-        "README's key table is stale: paste the output of 'taplab protocols --keys'")
+        "docs/protocols.md's key table is stale: paste the output of 'taplab protocols --keys'")
 
 
 @pytest.mark.liggghts
