@@ -9,7 +9,7 @@ STAMP_PIP := $(VENV)/.pip-done
 DEMO_OUT ?= demo-run
 NP ?= $(shell nproc 2>/dev/null | awk '{print ($$1 > 1) ? 2 : 1}')
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test lint bench bench-physics clean
 
 setup: $(STAMP_PIP)
 
@@ -44,8 +44,18 @@ test: setup
 lint: setup
 	$(BIN)/ruff check workflow analysis tests benchmarks
 
+# the quick benchmarks (minutes); the DEM physics ones take hours: make bench-physics
+QUICK_BENCH := bench_trap_model bench_dumps bench_render
+PHYSICS_WORK ?= runs/bench
+
 bench: setup
-	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+	@for b in $(QUICK_BENCH); do echo "== $$b"; $(BIN)/python benchmarks/$$b.py || exit 1; done
+
+bench-physics: setup
+	$(BIN)/python benchmarks/bench_janssen.py --out $(PHYSICS_WORK)/janssen
+	$(BIN)/python benchmarks/bench_stiffness.py --work $(PHYSICS_WORK)/stiffness --replicas 2 --bare
+	$(BIN)/python benchmarks/bench_dem_knobs.py --work $(PHYSICS_WORK)/stiffness --packs 2
+	$(BIN)/python benchmarks/bench_fig3.py --out $(PHYSICS_WORK)/fig3
 
 clean:
 	rm -rf $(DEMO_OUT) .pytest_cache .ruff_cache build *.egg-info
