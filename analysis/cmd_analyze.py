@@ -29,8 +29,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Analyse the kept rest states of a run directory: force distributions, "
             "mobilisation and trap depths, coordination, contacts at the Coulomb limit; "
             "between consecutive states, the contacts lost, created and slid by each tap "
-            "(their sum over the contacts before it is the yield fraction F, written as "
-            "sliding_fraction in summary.json); per tap amplitude the measured omega_y(depth) "
+            "((lost + slid) over the contacts before it is the yield fraction F, written as "
+            "sliding_fraction in summary.json, with the fractions by absolute slip "
+            "sliding_fraction_by_slip_m and the null-tap control); per tap amplitude the "
+            "measured omega_y(depth) "
             "and the distribution of renewed contacts P_rej. Results go to run.h5 under "
             "/analysis and figures to RUN/figures."))
     p.add_argument("run", metavar="RUN", help="run directory (holds params.json and run.h5), "
