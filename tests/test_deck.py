@@ -42,10 +42,14 @@ def test_decks_hold_no_absolute_path_and_mpi_grid_only_for_several_ranks():
     assert all("processors      * * 1" in t for n, t in two.items() if n.endswith(".in"))
 
 
+def _gentle(proto) -> int:
+    return next(i for i, st in enumerate(proto.stages) if st.kind == "gentle")
+
+
 def test_tap_segment_runs_whole_periods_with_the_derived_step():
     proto = protocol.read("default")
     dt, n = proto.scene.timestep()
-    text = deck.render_taps(proto, 2, 11, 20, "../x/end.restart", [15], [15])
+    text = deck.render_taps(proto, _gentle(proto), 11, 20, "../x/end.restart", [15], [15])
     # the deck writes numbers with 15 significant digits
     assert re.search(rf"^timestep\s+{re.escape(f'{dt:.15g}')}$", text, re.M)
     assert f"run {n} post no" in text
@@ -59,7 +63,7 @@ def test_tap_segment_runs_whole_periods_with_the_derived_step():
 
 def test_no_contact_compute_when_no_contact_state_is_kept():
     proto = protocol.read("default")
-    text = deck.render_taps(proto, 2, 11, 20, "../x/end.restart", [20], [])
+    text = deck.render_taps(proto, _gentle(proto), 11, 20, "../x/end.restart", [20], [])
     assert "pair/gran/local" not in text
 
 

@@ -163,5 +163,8 @@ def test_shipped_taps_have_the_papers_peak_accelerations(name):
         vib = proto.scene.vibration
         paper = dataclasses.replace(vib, frequency_hz=1000.0)
         for st in proto.stages[1:]:
+            if st.kind == "null":
+                assert st.amplitude_m == 0.0 and vib.gamma(0.0) == 0.0
+                continue
             want = paper.gamma(50e-9 if st.kind == "gentle" else 300e-9)
             assert vib.gamma(st.amplitude_m) == pytest.approx(want, rel=1e-9), (st.kind,)
