@@ -91,7 +91,7 @@ def summarise(path: str, keywords, kind: str, material, radius_of=None, particle
     """Yield one summary dict per snapshot of a pair or wall dump."""
     import numpy as np
     from taplab.analysis import contacts as C
-    from taplab.analysis.dumps import iter_local
+    from taplab.workflow.dumps import iter_local
 
     tol = C.COULOMB_TOLERANCE if tolerance is None else tolerance
     for snap in iter_local(path, keywords, kind, history_size):
@@ -120,7 +120,7 @@ def run(args) -> int:
     import sys
 
     from taplab.analysis.contacts import Material
-    from taplab.analysis.dumps import read_custom
+    from taplab.workflow.dumps import read_custom
 
     _check(args)
     material = Material(args.youngs_modulus, args.poisson, args.friction)

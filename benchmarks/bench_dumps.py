@@ -52,7 +52,7 @@ def make_dump(path: Path, snapshots: int, rows: int) -> None:
 
 
 def read_taplab(path: Path) -> int:
-    from taplab.analysis.dumps import iter_local
+    from taplab.workflow.dumps import iter_local
 
     return sum(len(s) for s in iter_local(path))
 
@@ -153,7 +153,7 @@ def best(fn, path: Path, repeat: int) -> tuple[float, int]:
 
 
 def liggghts_cost(tmp: Path) -> dict | None:
-    from taplab.analysis.dumps import iter_custom, iter_local
+    from taplab.workflow.dumps import iter_custom, iter_local
 
     exe = shutil.which("liggghts")
     if exe is None:

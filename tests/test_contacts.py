@@ -15,8 +15,8 @@ from taplab.analysis.contacts import (
     histogram,
     rest_state_stats,
 )
-from taplab.analysis.dumps import read_custom, read_local
 from taplab.workflow.cli import main
+from taplab.workflow.dumps import read_custom, read_local
 from taplab.workflow.errors import InputError
 
 PACK = Path(__file__).parent / "data" / "pack"

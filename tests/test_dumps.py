@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from taplab.analysis.dumps import (
+from taplab.workflow.dumps import (
     PAIR_KEYWORDS,
     iter_local,
     local_layout,
@@ -175,7 +175,7 @@ def test_custom_dump():
 
 def test_frame_of_an_h5_group_keeps_units(tmp_path):
     import h5py
-    from taplab.analysis.dumps import columns_frame
+    from taplab.workflow.dumps import columns_frame
     from taplab.workflow.store import put
 
     s = read_local(PAIRS)

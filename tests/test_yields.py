@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from taplab.analysis.contacts import Material
-from taplab.analysis.dumps import PAIR_KEYWORDS, iter_custom, iter_local
 from taplab.analysis.yields import (
     ContactState,
     binomial_interval,
@@ -23,6 +22,7 @@ from taplab.analysis.yields import (
     omega_y,
     pair_keys,
 )
+from taplab.workflow.dumps import PAIR_KEYWORDS, iter_custom, iter_local
 
 DATA = Path(__file__).parent / "data" / "pack"
 MATERIAL = Material(1e8, 0.25, 0.5)  # as in pack.in

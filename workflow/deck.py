@@ -16,7 +16,7 @@ from typing import Any
 
 import jinja2
 import numpy as np
-from taplab.analysis.dumps import PAIR_KEYWORDS, WALL_KEYWORDS
+from taplab.workflow.dumps import PAIR_KEYWORDS, WALL_KEYWORDS
 from taplab.workflow.protocol import Prepare, Protocol, TapStage
 from taplab.workflow.scene import Scene
 

@@ -13,9 +13,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from taplab.analysis import dumps
 from taplab.analysis.packing import Window, phi_bulk, phi_surface
-from taplab.workflow import layout, store
+from taplab.workflow import dumps, layout, store
 from taplab.workflow.errors import SimulationError
 
 _DUMP_RE = re.compile(r"(particles|pairs|walls)_(\d+)\.dump$")
