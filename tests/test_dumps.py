@@ -153,9 +153,12 @@ def test_corrupted_value_names_line(tmp_path):
 
 
 def test_keywords_not_matching_the_file(tmp_path):
-    with pytest.raises(DataError, match=r"snapshot 0, line 9: 22 columns in the header"):
+    # the header names c_pairs[1..22]; these keywords give the compute 16 columns
+    with pytest.raises(DataError, match=r"snapshot 0, line 9: column c_pairs\[17\] is beyond "
+                                        r"the 16 columns"):
         list(iter_local(PAIRS, keywords=("pos", "id", "force", "history", "delta")))
-    # inferring the history width accepts the file, as 9 history columns
+    # inferring the history width accepts the file, as 9 history columns: the reader cannot
+    # tell; taplab contacts refuses it (tests/test_contacts_cli.py, history not tangential)
     s = read_local(PAIRS, keywords=("pos", "id", "force", "history", "delta"),
                    history_size=None)
     assert s["history"].shape == (479, 9)
@@ -209,7 +212,7 @@ def test_roundtrip_random_snapshots(tmp_path_factory, sizes, seed):
         rows[:, 8] = rng.integers(0, 2, size=n)
         _write_dump(path, rows, 1000 * k)
         blocks.append(rows)
-    snaps = list(iter_local(path))
+    snaps = list(iter_local(path, check=False))  # random numbers are no contacts
     assert [s.timestep for s in snaps] == [1000 * k for k in range(len(sizes))]
     for s, rows in zip(snaps, blocks, strict=True):
         assert np.array_equal(s["pos_i"], rows[:, 0:3])
