@@ -40,7 +40,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-from taplab.workflow.errors import InputError
+from taplab.workflow.errors import DataError, InputError
 
 #: Mobilisation above which a contact counts as being at the Coulomb limit. The spring is
 #: truncated to exactly mu F_n on a sliding step; what remains is the round-off of the dump
@@ -105,16 +105,19 @@ def pair_effective_radius(pairs: Mapping[str, np.ndarray],
 
     Radii come from ``radii`` (arrays aligned with the pairs), else from ``radius_of`` (id ->
     radius), else from the contact geometry: r_i + r_j = |x_j - x_i| + delta, and R* is taken
-    as (r_i + r_j)/4, exact for equal radii and low by (r_i - r_j)^2 / (r_i + r_j)^2 otherwise
-    (0.2 % for 45 +- 2 um beads). Contacts across a periodic boundary need ``period`` (3,)
-    (``inf`` on open axes) or ``box`` (3, 2) for the minimum image of their branch vector.
+    as (r_i + r_j)/4. That is exact for equal radii and otherwise *high*, by
+    (r_i - r_j)^2 / (4 r_i r_j) (0.2 % for 21.5 and 23.5 um beads, 5.6 % at a radius ratio of
+    1.6), which makes k_t high by half as much. :func:`taplab.analysis.contact_radii.pair_radii`
+    gets the exact R* from the other columns of a dump when it can. Contacts across a periodic
+    boundary need ``period`` (3,) (``inf`` on open axes) or ``box`` (3, 2) for the minimum
+    image of their branch vector.
     """
     if radii is not None:
         ri, rj = (np.asarray(r, float) for r in radii)
         return ri * rj / (ri + rj)
     if radius_of is not None:
-        ri = np.array([radius_of[int(k)] for k in pairs["id_i"]], float)
-        rj = np.array([radius_of[int(k)] for k in pairs["id_j"]], float)
+        ri = _radii_of(radius_of, pairs["id_i"], "id_i")
+        rj = _radii_of(radius_of, pairs["id_j"], "id_j")
         return ri * rj / (ri + rj)
     d = np.asarray(pairs["pos_j"], float) - np.asarray(pairs["pos_i"], float)
     if period is None and box is not None:
@@ -124,6 +127,14 @@ def pair_effective_radius(pairs: Mapping[str, np.ndarray],
         ok = np.isfinite(length) & (length > 0)
         d[:, ok] -= length[ok] * np.rint(d[:, ok] / length[ok])
     return (np.linalg.norm(d, axis=1) + np.asarray(pairs["overlap"], float)) / 4.0
+
+
+def _radii_of(radius_of: Mapping[int, float], ids: np.ndarray, field: str) -> np.ndarray:
+    try:
+        return np.array([radius_of[int(k)] for k in ids], float)
+    except KeyError as exc:
+        raise DataError(f"particle {exc.args[0]} of a contact ({field}) has no known radius "
+                        "(not among the particles given)") from None
 
 
 @dataclass
@@ -181,7 +192,8 @@ def contact_forces(material: Material, pairs: Mapping[str, np.ndarray] | None = 
                    pair_radii: tuple[np.ndarray, np.ndarray] | None = None,
                    wall_radii: np.ndarray | None = None,
                    box: np.ndarray | None = None,
-                   period: np.ndarray | None = None) -> ContactForces:
+                   period: np.ndarray | None = None,
+                   pair_r_eff: np.ndarray | None = None) -> ContactForces:
     """Model variables of every contact of a rest state.
 
     Parameters
@@ -189,7 +201,7 @@ def contact_forces(material: Material, pairs: Mapping[str, np.ndarray] | None = 
     material
         Bead (and wall) material.
     pairs, walls
-        Columns of pair and wall contacts as read by :mod:`taplab.analysis.dumps` (need
+        Columns of pair and wall contacts as read by :mod:`taplab.workflow.dumps` (need
         ``force_normal``, ``force_tangential``, ``history``, ``overlap``; pairs also
         ``pos_i, pos_j`` when no radii are given). The first three history values are taken
         as the tangential spring, which is all of it for ``tangential history``; with other
@@ -200,16 +212,19 @@ def contact_forces(material: Material, pairs: Mapping[str, np.ndarray] | None = 
         Radii aligned with the contacts, if known (take precedence over ``radius_of``).
     box, period
         (3, 2) box bounds or (3,) periods, for periodic pair contacts when no radii are known.
+    pair_r_eff
+        R* of each pair contact, if known (takes precedence over every radius above).
     """
     parts = []
     if pairs is not None and len(pairs["overlap"]):
-        r_eff = pair_effective_radius(pairs, radius_of, pair_radii, box, period)
+        r_eff = (np.asarray(pair_r_eff, float) if pair_r_eff is not None else
+                 pair_effective_radius(pairs, radius_of, pair_radii, box, period))
         parts.append(_forces(material, pairs, r_eff, False))
     if walls is not None and len(walls["overlap"]):
         if wall_radii is not None:
             r_eff = np.asarray(wall_radii, float)
         elif radius_of is not None:
-            r_eff = np.array([radius_of[int(k)] for k in walls["id_particle"]], float)
+            r_eff = _radii_of(radius_of, walls["id_particle"], "id_particle")
         else:
             # the wall compute's delta is r - |contact point - centre|
             gap = np.linalg.norm(np.asarray(walls["pos_contact"]) - np.asarray(
@@ -420,6 +435,7 @@ def rest_state_stats(forces: ContactForces, pair_ids: tuple[np.ndarray, np.ndarr
         depth=histogram(forces.depth(mean_fn) if n else fn, np.linspace(0, 3 * forces.friction,
                                                                            31)),
         joint_edges=(jn, jt), joint_density=joint,
-        extra={"mean_mobilisation": float(np.nanmean(mob)) if n else float("nan"),
+        extra={"mean_mobilisation": (float(np.nanmean(mob)) if np.isfinite(mob).any()
+                                     else float("nan")),
                "median_depth": float(np.median(forces.depth(mean_fn))) if n else float("nan")},
     )
