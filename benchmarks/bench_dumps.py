@@ -1,18 +1,25 @@
-"""Throughput of the dump reader against pandas.read_csv per snapshot, and its cost in a run.
+"""Throughput and memory of the dump reader against plain pandas, and its cost in a run.
 
-Run:  .venv/bin/python benchmarks/bench_dumps.py [--snapshots 20] [--rows 6000] [--no-liggghts]
+Run:  .venv/bin/python benchmarks/bench_dumps.py [--mb 50] [--rows 6000] [--repeat 3]
+                                                 [--no-liggghts] [--no-gzip]
 
-1. A pair dump of ``--snapshots`` snapshots of ``--rows`` contacts (rows of the golden pack
-   repeated; ~6000 contacts is a 3000-bead pack) is written plain and gzipped to a temporary
-   folder and read by
-   - ``iter_local`` (taplab.analysis.dumps),
-   - the naive way: header lines by Python, each block through ``pandas.read_csv``,
+1. A pair dump of about ``--mb`` MB (snapshots of ``--rows`` contacts: the rows of the golden
+   pack repeated with ids offset per copy, so every pair is unique; ~6000 contacts is a
+   3000-bead pack) is written plain and gzipped to a temporary folder and read by
+   - ``iter_local`` (taplab.workflow.dumps), with its data checks and without,
+   - plain pandas: header lines by Python, each block through ``pandas.read_csv``,
    - the same with ``np.fromstring`` as the block parser,
-   - the naiver way: ``pandas.read_csv(path, skiprows=..., nrows=...)`` per snapshot.
-   Each is timed best of ``--repeat``; throughput is file MB / s.
-2. Unless ``--no-liggghts``: the golden deck tests/data/pack/pack.in is run (one rank) and the
+   - ``pandas.read_csv(path, skiprows=..., nrows=...)`` per snapshot.
+   Each is timed best of ``--repeat``, the readers taking turns, in this one run; the table
+   gives MB/s and the ratio of each time to plain pandas' ("as fast as pandas": near 1).
+2. Memory: a child process reads the whole dump with ``iter_local`` and reports its peak
+   resident memory, and so does one that reads only its first two snapshots; memory bounded
+   by one snapshot means the two peaks differ by about a snapshot, not by the file.
+3. ``taplab contacts`` (the Survey: radii from the contact network, data checks, statistics)
+   per snapshot of the same dump.
+4. Unless ``--no-liggghts``: the golden deck tests/data/pack/pack.in is run (one rank) and the
    time to read every dump it wrote is compared with its simulation time.
-3. The contact statistics and the yield detection are timed on the golden rest states.
+5. The contact statistics and the yield detection are timed on the golden rest states.
 
 Prints a table and writes benchmarks/out/bench_dumps.png and bench_dumps.json.
 """
@@ -39,22 +46,40 @@ PACK = ROOT / "tests" / "data" / "pack"
 OUT = HERE / "out"
 
 
-def make_dump(path: Path, snapshots: int, rows: int) -> None:
+def make_dump(path: Path, rows: int, mb: float) -> int:
+    """Write snapshots of ``rows`` unique contacts until the file holds ``mb`` MB; return
+    the number of snapshots."""
     lines = (PACK / "pairs_0.dump").read_text().splitlines(keepends=True)
     head, body = lines[:9], lines[9:]
-    block = "".join((body * (rows // len(body) + 1))[:rows])
+    block = []
+    for k in range(rows):
+        parts = body[k % len(body)].split()
+        copy = k // len(body)
+        parts[6] = str(int(parts[6]) + 1000 * copy)  # id_i, id_j of copy k: a new pair
+        parts[7] = str(int(parts[7]) + 1000 * copy)
+        block.append(" ".join(parts) + " \n")
+    text = "".join(block)
+    snapshots = 0
     with open(path, "w") as fh:
-        for k in range(snapshots):
+        while fh.tell() < mb * 1e6:
             h = list(head)
-            h[1] = f"{1000 * k}\n"
+            h[1] = f"{1000 * snapshots}\n"
             h[3] = f"{rows}\n"
-            fh.write("".join(h) + block)
+            fh.write("".join(h) + text)
+            snapshots += 1
+    return snapshots
 
 
 def read_taplab(path: Path) -> int:
     from taplab.workflow.dumps import iter_local
 
     return sum(len(s) for s in iter_local(path))
+
+
+def read_taplab_unchecked(path: Path) -> int:
+    from taplab.workflow.dumps import iter_local
+
+    return sum(len(s) for s in iter_local(path, check=False))
 
 
 def read_pandas_blocks(path: Path) -> int:
@@ -143,15 +168,6 @@ def analysis_cost(repeat: int) -> dict:
             "particles": len(states[0].particle_id), "contacts": states[0].n_pairs}
 
 
-def best(fn, path: Path, repeat: int) -> tuple[float, int]:
-    times, n = [], 0
-    for _ in range(repeat):
-        t = time.perf_counter()
-        n = fn(path)
-        times.append(time.perf_counter() - t)
-    return min(times), n
-
-
 def liggghts_cost(tmp: Path) -> dict | None:
     from taplab.workflow.dumps import iter_custom, iter_local
 
@@ -177,46 +193,107 @@ def liggghts_cost(tmp: Path) -> dict | None:
             "files": len(files), "mb": size / 1e6}
 
 
+_CHILD = """
+import resource, sys, itertools
+from taplab.workflow.dumps import iter_local
+n = int(sys.argv[2])
+rows = sum(len(s) for s in itertools.islice(iter_local(sys.argv[1]), n if n > 0 else None))
+print(rows, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+def peak_memory(path: Path, snapshots: int) -> tuple[int, float]:
+    """Rows read and peak resident memory (MB) of a child reading ``snapshots`` (0: all)."""
+    out = subprocess.run([sys.executable, "-c", _CHILD, str(path), str(snapshots)],
+                         capture_output=True, text=True, check=True,
+                         env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    rows, kb = out.stdout.split()
+    return int(rows), int(kb) / 1024
+
+
+def survey_cost(path: Path, snapshots: int) -> float:
+    """Seconds per snapshot of taplab contacts (no atoms: R* from the contact network)."""
+    from taplab.analysis.contact_survey import Survey, SurveyOptions
+    from taplab.analysis.contacts import Material
+
+    opts = SurveyOptions(Material(1e8, 0.25, 0.5))
+    t = time.perf_counter()
+    n = 0
+    for _ in zip(range(snapshots), Survey([str(path)], opts), strict=False):
+        n += 1
+    return (time.perf_counter() - t) / n
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--snapshots", type=int, default=20)
+    ap.add_argument("--mb", type=float, default=50.0, help="size of the plain dump, MB")
     ap.add_argument("--rows", type=int, default=6000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-liggghts", action="store_true")
+    ap.add_argument("--no-gzip", action="store_true")
     args = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     results = []
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         plain = tmp / "pairs.dump"
-        make_dump(plain, args.snapshots, args.rows)
-        gz = tmp / "pairs.dump.gz"
-        with open(plain, "rb") as src, gzip.open(gz, "wb", compresslevel=6) as dst:
-            shutil.copyfileobj(src, dst)
+        snapshots = make_dump(plain, args.rows, args.mb)
+        files = [("plain", plain)]
+        if not args.no_gzip:
+            gz = tmp / "pairs.dump.gz"
+            with open(plain, "rb") as src, gzip.open(gz, "wb", compresslevel=6) as dst:
+                shutil.copyfileobj(src, dst)
+            files.append(("gzip", gz))
         mb = plain.stat().st_size / 1e6
-        expect = args.snapshots * args.rows
-        for label, fn in (("taplab iter_local", read_taplab),
-                          ("pandas.read_csv per block", read_pandas_blocks),
-                          ("np.fromstring per block", read_numpy_blocks),
-                          ("pandas.read_csv skiprows/nrows", read_pandas_skiprows)):
-            for kind, path in (("plain", plain), ("gzip", gz)):
-                if fn is read_pandas_skiprows and kind == "gzip":
-                    continue  # re-decompresses the file for every snapshot: quadratic
-                sec, n = best(fn, path, args.repeat)
+        expect = snapshots * args.rows
+        for fn in (read_taplab, read_pandas_blocks, read_numpy_blocks):
+            fn(PACK / "pairs_0.dump")  # imports and first calls outside the timing
+        readers = [(label, fn, kind, path) for label, fn in (
+            ("taplab iter_local", read_taplab),
+            ("taplab iter_local, check=False", read_taplab_unchecked),
+            ("pandas.read_csv per block", read_pandas_blocks),
+            ("np.fromstring per block", read_numpy_blocks),
+            ("pandas.read_csv skiprows/nrows", read_pandas_skiprows)) for kind, path in files
+            # skiprows on gzip re-decompresses the file for every snapshot: quadratic
+            if not (fn is read_pandas_skiprows and kind == "gzip")]
+        # round robin, best of --repeat: the machine's load drifts, so each reader sees the
+        # same drift, and the ratios to pandas come from the same minutes
+        times: dict[tuple[str, str], list[float]] = {}
+        for _ in range(args.repeat):
+            for label, fn, kind, path in readers:
+                t = time.perf_counter()
+                n = fn(path)
+                times.setdefault((label, kind), []).append(time.perf_counter() - t)
                 assert n == expect, (label, n, expect)
-                results.append({"reader": label, "file": kind, "seconds": sec,
-                                "mb_per_s": mb / sec, "snapshots_per_s": args.snapshots / sec})
+        for (label, kind), ts in times.items():
+            sec = min(ts)
+            results.append({"reader": label, "file": kind, "seconds": sec,
+                            "mb_per_s": mb / sec, "snapshots_per_s": snapshots / sec})
+        for r in results:
+            ref = next(x for x in results if x["reader"] == "pandas.read_csv per block"
+                       and x["file"] == r["file"])
+            r["ratio_to_pandas"] = r["seconds"] / ref["seconds"]
+        rows_all, peak_all = peak_memory(plain, 0)
+        rows_two, peak_two = peak_memory(plain, 2)
+        assert rows_all == expect and rows_two == 2 * args.rows
+        memory = {"peak_rss_mb_whole_file": peak_all, "peak_rss_mb_two_snapshots": peak_two,
+                  "snapshot_mb": mb / snapshots, "file_mb": mb}
+        survey = survey_cost(plain, min(snapshots, 5))
         cost = None
         if not args.no_liggghts:
             (tmp / "deck").mkdir()
             cost = liggghts_cost(tmp / "deck")
-    print(f"pair dump: {args.snapshots} snapshots x {args.rows} contacts x 22 columns, "
+    print(f"pair dump: {snapshots} snapshots x {args.rows} contacts x 22 columns, "
           f"{mb:.1f} MB plain; best of {args.repeat}; {os.cpu_count()} cores, "
           f"python {sys.version.split()[0]}")
-    print(f"{'reader':34s} {'file':6s} {'s':>8s} {'MB/s':>8s} {'snap/s':>8s}")
+    print(f"{'reader':34s} {'file':6s} {'s':>8s} {'MB/s':>8s} {'snap/s':>8s} {'/pandas':>8s}")
     for r in results:
         print(f"{r['reader']:34s} {r['file']:6s} {r['seconds']:8.3f} {r['mb_per_s']:8.1f} "
-              f"{r['snapshots_per_s']:8.1f}")
+              f"{r['snapshots_per_s']:8.1f} {r['ratio_to_pandas']:8.2f}")
+    print(f"memory: peak RSS reading the whole {mb:.0f} MB file {peak_all:.0f} MB, reading its "
+          f"first 2 snapshots {peak_two:.0f} MB (one snapshot is {mb / snapshots:.1f} MB of text)")
+    print(f"taplab contacts (R* from the contact network, checks, statistics): "
+          f"{survey:.3f} s per {args.rows}-contact snapshot")
     if cost:
         print(f"golden deck: simulation {cost['simulation_s']:.1f} s, reading its "
               f"{cost['files']} dumps ({cost['mb']:.2f} MB) {cost['parse_s']:.3f} s = "
@@ -227,15 +304,15 @@ def main(argv=None) -> int:
           f"yield detection {1e3 * ana['yields_s_per_tap']:.1f} ms per tap")
     # a 3000-bead run (docs: 4.8 s per 1e4 steps on one rank, 1.5 MB per pair snapshot):
     # one kept rest state per tap of >= 1e4 steps
-    rate = next(r["mb_per_s"] for r in results if r["reader"].startswith("taplab")
+    rate = next(r["mb_per_s"] for r in results if r["reader"] == "taplab iter_local"
                 and r["file"] == "plain")
     est = 1.5 / rate / 4.8
     print(f"3000 beads, one 1.5 MB pair snapshot per 1e4-step tap (4.8 s): parse "
           f"{1.5 / rate:.3f} s = {100 * est:.2f} % of the simulation time")
     with open(OUT / "bench_dumps.json", "w") as fh:
-        json.dump({"results": results, "liggghts": cost, "analysis": ana, "mb": mb,
-                   "snapshots": args.snapshots, "rows": args.rows,
-                   "estimate_fraction_3000_beads": est}, fh, indent=2)
+        json.dump({"results": results, "memory": memory, "survey_s_per_snapshot": survey,
+                   "liggghts": cost, "analysis": ana, "mb": mb, "snapshots": snapshots,
+                   "rows": args.rows, "estimate_fraction_3000_beads": est}, fh, indent=2)
     _plot(results)
     return 0
 

@@ -8,6 +8,7 @@ LIGGGHTS derives it from, so a column read from the wrong place fails.
 from __future__ import annotations
 
 import gzip
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -228,8 +229,19 @@ def test_truncation_keeps_the_complete_snapshots(tmp_path):
     gz = tmp_path / "cut.dump.gz"
     whole = gzip.compress(raw)
     gz.write_bytes(whole[: len(whole) * 3 // 4])
-    with pytest.raises(TruncatedDumpError, match=r"cut.dump.gz: snapshot \d"):
-        list(iter_local(gz, EVERY))
+    got = []
+    with pytest.raises(TruncatedDumpError) as e:
+        for s in iter_local(gz, EVERY):
+            got.append(s.index)
+    # the same snapshots and line as the plain file cut where the stream stops
+    rest = zlib.decompressobj(31).decompress(whole[: len(whole) * 3 // 4])
+    cut.write_bytes(rest)
+    plain = []
+    with pytest.raises(TruncatedDumpError) as p:
+        for s in iter_local(cut, EVERY):
+            plain.append(s.index)
+    assert got == plain and e.value.index == p.value.index
+    assert e.value.line == rest.count(b"\n") + 1 == p.value.line
 
 
 def test_custom_dump_with_diameter(tmp_path):

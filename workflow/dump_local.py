@@ -233,28 +233,28 @@ def check_local(snap: Snapshot, tolerance: float = SUM_TOLERANCE) -> None:
                          ("torque", ("torque_normal", "torque_tangential"))):
         if total in c and all(p in c for p in parts):
             a, b = (c[p] for p in parts)
-            scale = np.abs(c[total]).sum(1) + np.abs(a).sum(1) + np.abs(b).sum(1)
-            err = np.abs(c[total] - a - b).sum(1)
-            bad = np.flatnonzero(~(err <= tolerance * scale))
-            if len(bad):
-                k = int(bad[0])
+            scale = tolerance * (np.abs(a) + np.abs(b)).sum(1)
+            bad = np.abs(c[total] - a - b) > scale[:, None]
+            if bad.any() or not np.isfinite(scale).all():
+                rows = np.flatnonzero(bad.any(1) | ~np.isfinite(scale))
+                k = int(rows[0])
                 raise DataError(
                     f"{snap.where(k, total)}: {total} is not {parts[0]} + {parts[1]} "
                     f"({_vec(c[total][k])} against {_vec(a[k])} + {_vec(b[k])}, "
-                    f"{len(bad)} of {len(snap)} rows): the keywords given are not those of the "
+                    f"{len(rows)} of {len(snap)} rows): the keywords given are not those of the "
                     "compute that wrote this file")
     for name in ("overlap", "history", "force_normal"):
-        if name in c and len(c[name]):
+        if name in c and not np.isfinite(c[name]).all():
             bad = np.flatnonzero(~np.all(np.isfinite(c[name].reshape(len(snap), -1)), 1))
-            if len(bad):
-                raise DataError(f"{snap.where(int(bad[0]), name)}: not a finite number")
+            raise DataError(f"{snap.where(int(bad[0]), name)}: not a finite number")
     if snap.kind == "pair" and "id_i" in c and len(snap) > 1:
         lo = np.minimum(c["id_i"], c["id_j"])
         hi = np.maximum(c["id_i"], c["id_j"])
         key = lo * (int(hi.max()) + 1) + hi
-        order = np.argsort(key, kind="stable")
-        dup = np.flatnonzero(key[order][1:] == key[order][:-1])
-        if len(dup):
+        ordered = np.sort(key)
+        if (ordered[1:] == ordered[:-1]).any():
+            order = np.argsort(key, kind="stable")
+            dup = np.flatnonzero(key[order][1:] == key[order][:-1])
             k = int(order[dup[0] + 1])
             raise DataError(
                 f"{snap.where(k, 'id_i')}: the pair {lo[k]}-{hi[k]} appears twice in this "

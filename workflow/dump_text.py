@@ -148,15 +148,35 @@ def open_text(path: str | os.PathLike[str]) -> io.TextIOBase:
     return open(path, encoding="ascii", errors="replace")
 
 
+class _Gzip(io.RawIOBase):
+    """A gzip stream as raw reads of what is decompressed so far (``read1``), so that a
+    buffer in front of it hands out every complete line before a truncated stream raises."""
+
+    def __init__(self, fh: gzip.GzipFile):
+        self.fh = fh
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buf) -> int:
+        data = self.fh.read1(len(buf))
+        buf[:len(data)] = data
+        return len(data)
+
+    def close(self) -> None:
+        self.fh.close()
+        super().close()
+
+
 class Lines:
     """A dump read line by line with the 1-based number of the last line read."""
 
     def __init__(self, path: str):
         self.path = path
-        # gzip's own small buffer (rather than a large one in front of it) makes a truncated
-        # stream fail near the line where it ends, which the error message reports
+        # a large buffer in front of gzip reads ~1.4 times faster (benchmarks/bench_dumps.py)
         try:
-            self.fh = gzip.open(path, "rb") if path.endswith(".gz") else open(path, "rb")
+            self.fh = (io.BufferedReader(_Gzip(gzip.open(path, "rb")), 1 << 18)
+                       if path.endswith(".gz") else open(path, "rb"))
         except OSError as exc:
             raise DataError(f"{path}: cannot be read ({exc.strerror or exc})") from None
         self.lineno = 0
@@ -196,12 +216,24 @@ class Lines:
         return lines
 
     def _cut(self, exc: BaseException) -> TruncatedDumpError:
-        return TruncatedDumpError(self.path, self.snapshot, self.lineno + 1,
+        return TruncatedDumpError(self.path, self.snapshot, _gzip_end(self.path),
                                   f"the compressed file ends early (truncated: {exc})")
 
     def _broken(self, exc: BaseException) -> DataError:
-        return fail(self.path, self.snapshot, self.lineno + 1,
+        return fail(self.path, self.snapshot, _gzip_end(self.path),
                     f"unreadable data, the compressed file is corrupt ({exc})")
+
+
+def _gzip_end(path: str) -> int:
+    """1-based line at which a damaged gzip stream stops (read again without a buffer)."""
+    n = 0
+    try:
+        with gzip.open(path, "rb") as fh:
+            for _ in fh:
+                n += 1
+    except (EOFError, OSError, zlib.error):
+        pass
+    return n + 1
 
 
 def _ends(src: Lines, what: str) -> TruncatedDumpError:
@@ -304,14 +336,13 @@ def parse_block(src: Lines, n_rows: int, n_cols: int) -> np.ndarray:
     """Read ``n_rows`` lines of ``n_cols`` numbers each into an (n_rows, n_cols) array."""
     first = src.lineno + 1
     lines = src.readlines(n_rows)
-    if len(lines) < n_rows:
-        raise TruncatedDumpError(src.path, src.snapshot, src.lineno + 1,
-                                 f"file ends after {len(lines)} of {n_rows} rows (truncated)")
+    partial = bool(lines) and not lines[-1].endswith(b"\n")
+    if len(lines) < n_rows or partial:
+        complete = len(lines) - partial
+        raise TruncatedDumpError(src.path, src.snapshot, first + complete,
+                                 f"file ends after {complete} of {n_rows} rows (truncated)")
     if n_rows == 0:
         return np.empty((0, n_cols))
-    if not lines[-1].endswith(b"\n"):
-        raise TruncatedDumpError(src.path, src.snapshot, src.lineno,
-                                 "the file ends inside this row (truncated)")
     values = parse_numbers(b"".join(lines), n_rows, n_cols)
     if values is None:
         _locate_bad_line(src.path, src.snapshot, lines, first, n_cols)
@@ -334,7 +365,8 @@ def parse_numbers(text: bytes, n_rows: int, n_cols: int) -> np.ndarray | None:
         pd = None
     if pd is not None:
         try:
-            arr = pd.read_csv(io.BytesIO(text), sep=" ", header=None, engine="c", low_memory=False,
+            # low_memory=False would cost 40 % more here (measured), and the dtype is fixed
+            arr = pd.read_csv(io.BytesIO(text), sep=" ", header=None, engine="c",
                               dtype=np.float64).to_numpy()
         except (ValueError, pd.errors.ParserError):
             return None
