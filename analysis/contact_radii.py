@@ -165,7 +165,7 @@ def network_radii(id_i: np.ndarray, id_j: np.ndarray, sums: np.ndarray,
     """
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
-    from scipy.sparse.linalg import lsqr
+    from scipy.sparse.linalg import splu
 
     known = dict(known or {})
     ids, inv = np.unique(np.concatenate([id_i, id_j, np.fromiter(known, np.int64,
@@ -192,8 +192,22 @@ def network_radii(id_i: np.ndarray, id_j: np.ndarray, sums: np.ndarray,
     cols = np.concatenate([a, b, kidx])
     mat = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(m + len(kidx), n))
     rhs = np.concatenate([sums, kval]) / scale
-    sol = lsqr(mat, rhs, atol=1e-14, btol=1e-14, iter_lim=20 * n + 100)[0] * scale
-    misfit = np.abs(sol[a] + sol[b] - sums) / sums if m else np.empty(0)
+    # least squares through the normal equations, on the clusters where they are regular
+    # (M^T M is the signless Laplacian: positive definite on a cluster with an odd cycle or a
+    # known radius), then one step of refinement
+    take = np.flatnonzero(good[comp])
+    sol = np.full(n, np.nan)
+    if len(take):
+        sub = mat[:, take].tocsr()
+        keep = np.flatnonzero(np.diff(sub.indptr))  # equations that involve these radii
+        sub = sub[keep]
+        lu = splu((sub.T @ sub).tocsc(), permc_spec="MMD_AT_PLUS_A")
+        x = lu.solve(sub.T @ rhs[keep])
+        x += lu.solve(sub.T @ (rhs[keep] - sub @ x))
+        sol[take] = x * scale
+    with np.errstate(invalid="ignore"):
+        misfit = np.abs(sol[a] + sol[b] - sums) / sums if m else np.empty(0)
+    misfit = np.where(np.isnan(misfit), 0.0, misfit)
     worst = np.zeros(n_comp)
     np.maximum.at(worst, comp[a], misfit)
     good &= worst <= NETWORK_TOLERANCE

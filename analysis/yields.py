@@ -65,7 +65,7 @@ class ContactState:
         Particles sorted by id; positions (n, 3) m, radii (n,) m.
     pairs
         Pair contact columns (``id_i, id_j, force_normal, history, overlap``; arrays as read by
-        :func:`taplab.analysis.dumps.iter_local` or from ``run.h5``).
+        :func:`taplab.workflow.dumps.iter_local` or from ``run.h5``).
     walls
         Wall contact columns (``id_particle, id_mesh, id_triangle, pos_contact,
         force_normal, history, overlap``) or ``None``.

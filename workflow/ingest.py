@@ -1,6 +1,6 @@
 """From the dumps of one LIGGGHTS segment to its ``states.h5`` and per-tap records.
 
-A segment's kept rest states are parsed once (streaming readers of ``taplab.analysis.dumps``),
+A segment's kept rest states are parsed once (streaming readers of ``taplab.workflow.dumps``),
 written to ``SEGMENT/states.h5`` atomically, and the text dumps are then removed unless asked
 to keep them: nothing downstream reads them again.
 """
