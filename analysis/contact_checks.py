@@ -120,8 +120,10 @@ def check_spring(snap: Snapshot, material: Material, r_eff: np.ndarray, slack: f
     # the half-step ones: only contacts whose F_n is elastic within 1 % bound the spring
     elastic = use & (np.abs(q - 1.0) < 0.01)
     over = elastic & (mob > 1.0 + MOBILISATION_SLACK + 2.0 * slack)
-    if not _few(over, int(elastic.sum())):
-        k = int(np.argmax(np.where(over, mob, -1)))
+    gross = elastic & ~(mob <= 1.1 + 2.0 * slack)  # no rounding reaches this, nor does NaN
+    if gross.any() or not _few(over, int(elastic.sum())):
+        worst = np.where(gross | over, np.nan_to_num(mob, nan=np.inf), -1.0)
+        k = int(np.argmax(worst))
         problems.append(
             f"{snap.where(k, 'history')}: k_t |history| is {mob[k]:.4g} mu |F_n| on this line "
             f"and above mu |F_n| on {int(over.sum())} of {int(elastic.sum())} contacts at rest,"

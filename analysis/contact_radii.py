@@ -122,7 +122,22 @@ class PairRadii:
 
 
 def area_r_eff(dist: np.ndarray, overlap: np.ndarray, area: np.ndarray) -> np.ndarray:
-    """Exact R* from the centre distance, the overlap and LIGGGHTS' ``contactArea``."""
+    """Exact R* from the centre distance, the overlap and LIGGGHTS' ``contactArea``.
+
+    Parameters
+    ----------
+    dist
+        |x_j - x_i| (minimum image), m.
+    overlap
+        delta, m.
+    area
+        ``contactArea``, m^2.
+
+    Returns
+    -------
+    numpy.ndarray
+        R* per contact, m; NaN where delta or the area is not positive.
+    """
     with np.errstate(divide="ignore", invalid="ignore"):
         q = overlap * (2.0 * dist + overlap)
         r_eff = (q + 4.0 * area * dist ** 2 / (np.pi * q)) / (4.0 * (dist + overlap))
@@ -132,7 +147,26 @@ def area_r_eff(dist: np.ndarray, overlap: np.ndarray, area: np.ndarray) -> np.nd
 def point_radii(pos_i: np.ndarray, branch: np.ndarray, overlap: np.ndarray,
                 contact_point: np.ndarray, box=None, periodic=None, triclinic=False
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Exact (r_i, r_j) from LIGGGHTS' ``contactPoint`` c = (x_i r_j + x_j r_i) / (r_i + r_j)."""
+    """Exact (r_i, r_j) from LIGGGHTS' ``contactPoint`` c = (x_i r_j + x_j r_i) / (r_i + r_j).
+
+    Parameters
+    ----------
+    pos_i
+        Centres of the first particles, (n, 3).
+    branch
+        x_j - x_i as the minimum image (:func:`branch_vectors`), (n, 3).
+    overlap
+        delta, (n,).
+    contact_point
+        ``contactPoint``, (n, 3); LIGGGHTS computes it from the unwrapped ghost position.
+    box, periodic, triclinic
+        As for :func:`branch_vectors`, for c - x_i.
+
+    Returns
+    -------
+    r_i, r_j
+        Radii per contact; NaN where they come out non-positive.
+    """
     dist = np.linalg.norm(branch, axis=1)
     toc = branch_vectors(pos_i, contact_point, box, periodic, triclinic)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -216,7 +250,13 @@ def network_radii(id_i: np.ndarray, id_j: np.ndarray, sums: np.ndarray,
 
 
 def lookup(ids: np.ndarray, radius_ids: np.ndarray, radii: np.ndarray) -> np.ndarray:
-    """Radii of ``ids`` from sorted ``radius_ids``; -1 marks ids that are not there."""
+    """Radii of ``ids`` from sorted ``radius_ids`` and their ``radii``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Radius per id; -1 marks ids that are not among ``radius_ids``.
+    """
     pos = np.searchsorted(radius_ids, ids)
     pos = np.clip(pos, 0, max(len(radius_ids) - 1, 0))
     found = (radius_ids[pos] == ids) if len(radius_ids) else np.zeros(len(ids), bool)
@@ -295,8 +335,19 @@ def wall_radii(cols: Mapping[str, np.ndarray],
                ) -> tuple[np.ndarray, np.ndarray]:
     """R* (= the particle's radius) of every wall contact, and its source index.
 
-    From ``atoms`` when given, else from ``contactArea`` and ``delta``, else from ``pos``
-    and ``delta``; NaN where none is available.
+    Parameters
+    ----------
+    cols
+        Columns of a wall snapshot.
+    atoms
+        (sorted ids, radii) of the particles at this time step, if known.
+
+    Returns
+    -------
+    r_eff, source
+        R* per contact (m) from ``atoms`` when given, else from ``contactArea`` and
+        ``delta``, else from ``pos`` and ``delta`` (NaN where none is available; -1 for a
+        particle missing from ``atoms``), and the index into :data:`SOURCES` per contact.
     """
     n = len(next(iter(cols.values()))) if cols else 0
     if atoms is not None:

@@ -199,6 +199,14 @@ class Survey:
             give a statistic (naming the statistic and the keywords it lacks).
         """
         o = self.options
+        for keys, kind, flag in ((o.keywords, o.kind, "--columns"),
+                                 (self._wall_keywords, "wall", "--wall-columns")):
+            if flag == "--wall-columns" and not o.walls:
+                continue
+            lacking = self._lacking(set(keys) | ({"--atoms"} if o.atoms else set()), kind)
+            if lacking:
+                raise InputError(flag, ",".join(keys), "the keywords of a compute that holds "
+                                 "what the statistics need: " + "; ".join(lacking))
         for path in [*self.files, *o.walls, *([o.atoms] if o.atoms else [])]:
             if not os.path.isfile(path):
                 raise InputError("FILE", path, "an existing dump file")
@@ -238,17 +246,23 @@ class Survey:
             self._warn(("peek", path), f"{exc}; the file has no complete snapshot")
             return None
 
-    def _require(self, snap: Snapshot, keywords: Sequence[str]) -> None:
-        have = set(keywords) - set(snap.missing)
-        if self.options.atoms:
-            have.add("--atoms")
+    @staticmethod
+    def _lacking(have: set[str], kind: str) -> list[str]:
+        """What each statistic lacks, given the keywords (and "--atoms") at hand."""
         lacking = []
         for stat, options in NEEDS.items():
-            if stat == "fraction at the Coulomb limit" and snap.kind == "wall":
+            if stat == "fraction at the Coulomb limit" and kind in ("wall", "auto"):
                 options = (*options, _WALL_COULOMB)
             if not any(set(o) <= have for o in options):
                 best = min(options, key=lambda o: len(set(o) - have))
                 lacking.append(f"{stat} needs {' and '.join(sorted(set(best) - have))}")
+        return lacking
+
+    def _require(self, snap: Snapshot, keywords: Sequence[str]) -> None:
+        have = set(keywords) - set(snap.missing)
+        if self.options.atoms:
+            have.add("--atoms")
+        lacking = self._lacking(have, snap.kind or "pair")
         if not lacking:
             return
         absent = sorted({k for o in NEEDS.values() for s in o for k in s} - set(keywords)
@@ -259,7 +273,9 @@ class Survey:
             f"{','.join(keywords)}" + (f", of which {','.join(snap.missing)} are not in "
                                        "this dump" if snap.missing else "")
             + (f"; --columns does not list {', '.join(absent)} (add what the compute has)"
-               if absent else "") + "; --atoms FILE gives the radii when pos is not dumped")
+               if absent else "")
+            + ("; --atoms FILE gives the radii when pos is not dumped"
+               if any(t.startswith("fraction at the Coulomb") for t in lacking) else ""))
 
     # ------------------------------------------------------------------ rows
 
@@ -338,7 +354,10 @@ class Survey:
                            f"{snap.path}: snapshot {snap.index} (time step {snap.timestep}): "
                            f"radii and particle count from {o.atoms} at time step "
                            f"{at.timestep} (--atoms-any-step)")
-        row.update(self._state(pairs, wall, at))
+        # values that overflow or divide by zero come out inf or NaN, which the checks and
+        # the table report; numpy need not warn about them on top
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            row.update(self._state(pairs, wall, at))
         return row
 
     def _state(self, pairs: Snapshot | None, walls: Snapshot | None, atoms: Snapshot | None
@@ -430,7 +449,7 @@ def _require_ids(snap: Snapshot, name: str, lookup: tuple[np.ndarray, np.ndarray
         k = int(bad[0])
         raise DataError(
             f"{snap.where(k, name)}: particle {int(snap[name][k])} is not in snapshot "
-            f"{atoms.index} (time step {atoms.timestep}) of {atoms.path} ({len(bad)} contacts "
-            "of this snapshot name particles that it lacks: inserted later, or the atoms "
-            "dump covers a group); give an atoms dump of every particle at the contacts' "
-            "time step")
+            f"{atoms.index} (time step {atoms.timestep}) of {atoms.path} ({len(bad)} "
+            f"contact{'s' if len(bad) > 1 else ''} of this snapshot name particles that it "
+            "lacks: inserted later, or the atoms dump covers a group); give an atoms dump of "
+            "every particle at the contacts' time step")

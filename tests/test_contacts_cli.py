@@ -16,7 +16,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dump_helpers import cut, renamed, subset
+from dump_helpers import cut, read_lines, renamed, subset
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from taplab.analysis import contact_radii as R
 from taplab.analysis.contacts import Material, contact_forces, pair_effective_radius
 from taplab.workflow.cli import main
@@ -121,10 +123,13 @@ def test_4_missing_keywords_named_before_any_row(capsys, tmp_path):
     assert rc == 2 and out == ""
     assert "noft.dump: snapshot 0, line 9 (the column header): raw force ratio needs " \
            "force_tangential" in err
-    # the keyword list itself lacks it
+    # the keyword list itself lacks it: refused before any file is read
     rc, out, err = run(capsys, PACK / "pairs_0.dump", "--columns",
                        "pos,id,force,force_normal,history,delta", "--history-size", "6", *MAT)
-    assert rc == 2 and "--columns does not list force_tangential" in err
+    assert rc == 2 and out == ""
+    assert "--columns = 'pos,id,force,force_normal,history,delta' is not allowed; expected the " \
+           "keywords of a compute that holds what the statistics need: raw force ratio needs " \
+           "force_tangential" in err
     # no pos and no --atoms: R* has no source
     no_pos = subset(PAIRS, tmp_path / "nopos.dump", PLAIN[6:])
     rc, out, err = run(capsys, no_pos, "--columns", EVERY, *MAT)
@@ -299,3 +304,37 @@ def test_the_decks_give_the_golden_dumps(tmp_path, liggghts_bin, capsys):
     fresh, _ = rows(capsys, tmp_path / "pairs.dump", "--walls", tmp_path / "walls.dump",
                     "--atoms", tmp_path / "atoms.dump", "--columns", EVERY, *MAT)
     assert np.isfinite([r["fraction_at_coulomb_limit"] for r in fresh["snapshots"]]).all()
+
+
+# no input makes a traceback
+
+
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.data())
+def test_damaged_dumps_end_in_exit_0_or_2(tmp_path, capsys, data):
+    lines = read_lines(data.draw(st.sampled_from([DATA / "walls.dump", PAIRS])))
+    how = data.draw(st.sampled_from(["cut", "token", "drop", "copy", "swap"]))
+    k = data.draw(st.integers(0, len(lines) - 1))
+    if how == "cut":
+        text = "".join(lines)[: data.draw(st.integers(0, sum(map(len, lines))))]
+    else:
+        parts = lines[k].split()
+        if how == "token" and parts:
+            parts[data.draw(st.integers(0, len(parts) - 1))] = data.draw(st.sampled_from(
+                ["nan", "inf", "-1", "0", "1e300", "x", "", "1.5", "99999999", "ITEM:"]))
+            lines[k] = " ".join(parts) + "\n"
+        elif how == "drop":
+            del lines[k]
+        elif how == "copy":
+            lines.insert(k, lines[k])
+        else:
+            j = data.draw(st.integers(0, len(lines) - 1))
+            lines[k], lines[j] = lines[j], lines[k]
+        text = "".join(lines)
+    path = tmp_path / "damaged.dump"
+    path.write_text(text)
+    rc, _, err = run(capsys, path, "--columns", EVERY, *MAT,
+                     *data.draw(st.sampled_from([[], ["--json"], ["--strict"], ["--no-check"],
+                                                 ["--history-size", "0"]])))
+    assert rc in (0, 2), err

@@ -234,9 +234,9 @@ def check_local(snap: Snapshot, tolerance: float = SUM_TOLERANCE) -> None:
         if total in c and all(p in c for p in parts):
             a, b = (c[p] for p in parts)
             scale = tolerance * (np.abs(a) + np.abs(b)).sum(1)
-            bad = np.abs(c[total] - a - b) > scale[:, None]
-            if bad.any() or not np.isfinite(scale).all():
-                rows = np.flatnonzero(bad.any(1) | ~np.isfinite(scale))
+            bad = ~(np.abs(c[total] - a - b) <= scale[:, None])  # NaN is bad too
+            if bad.any():
+                rows = np.flatnonzero(bad.any(1))
                 k = int(rows[0])
                 raise DataError(
                     f"{snap.where(k, total)}: {total} is not {parts[0]} + {parts[1]} "
