@@ -238,12 +238,12 @@ class Survey:
         return iter_local(path, keywords, kind, self.options.history_size)
 
     def _peek(self, stream: Iterator[Snapshot], path: str) -> Snapshot | None:
+        """The first snapshot; None if there is none (a cut one is reported when read)."""
         try:
             return next(stream, None)
-        except TruncatedDumpError as exc:
+        except TruncatedDumpError:
             if self.options.strict:
                 raise
-            self._warn(("peek", path), f"{exc}; the file has no complete snapshot")
             return None
 
     @staticmethod

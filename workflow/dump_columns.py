@@ -132,17 +132,13 @@ class ComputeLayout:
     history_size: int
     fields: tuple[Field, ...]
 
-    def keyword_at(self, column: int) -> str:
-        """Keyword that owns 0-based compute column ``column``."""
-        start = 0
-        for key, width in KEYWORD_ORDER:
-            if key not in self.keywords:
-                continue
-            w = self.history_size if width is None else width
-            if start <= column < start + w:
-                return key
-            start += w
-        raise IndexError(column)
+    def columns_of(self, keyword: str) -> range:
+        """0-based compute columns of ``keyword`` (empty if the compute lacks it)."""
+        if keyword not in self.keywords:
+            return range(0)
+        start = _first_column(self.keywords, keyword, self.history_size)
+        width = WIDTHS[keyword]
+        return range(start, start + (self.history_size if width is None else width))
 
 
 def parse_keywords(keywords: str | Iterable[str], option: str = "keywords") -> tuple[str, ...]:

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from taplab.workflow.dump_columns import (
-    KEYWORD_ORDER,
     PAIR_KEYWORDS,
     ComputeLayout,
     Field,
@@ -105,25 +104,13 @@ def _plans(keys: tuple[str, ...], names: Sequence[str], history_size: int | None
                 cols = tuple(where[c] for c in f.columns)
                 take.append((f, cols))
                 sources[f.name] = " ".join(names[j] for j in cols)
-        missing = tuple(k for k in keys if not all(c in where for c in _keyword_columns(lay, k)))
+        missing = tuple(k for k in keys if not all(c in where for c in lay.columns_of(k)))
         plans[kind] = _Plan(lay, tuple(take), missing, sources)
     return plans
 
 
 def _history_note(keys: Sequence[str], hist: int) -> str:
     return f" (with {hist} history values)" if "history" in keys else ""
-
-
-def _keyword_columns(lay: ComputeLayout, keyword: str) -> range:
-    start = 0
-    for key, width in KEYWORD_ORDER:
-        if key not in lay.keywords:
-            continue
-        w = lay.history_size if width is None else width
-        if key == keyword:
-            return range(start, start + w)
-        start += w
-    raise KeyError(keyword)
 
 
 def _extract(block: np.ndarray, plan: _Plan) -> dict[str, np.ndarray]:
