@@ -1,6 +1,6 @@
 """Throughput and memory of the dump reader against plain pandas, and its cost in a run.
 
-Run:  .venv/bin/python benchmarks/bench_dumps.py [--mb 50] [--rows 6000] [--repeat 3]
+Run:  .venv/bin/python benchmarks/bench_dumps.py [--mb 50] [--rows 6000] [--repeat 5]
                                                  [--no-liggghts] [--no-gzip]
 
 1. A pair dump of about ``--mb`` MB (snapshots of ``--rows`` contacts: the rows of the golden
@@ -10,8 +10,9 @@ Run:  .venv/bin/python benchmarks/bench_dumps.py [--mb 50] [--rows 6000] [--repe
    - plain pandas: header lines by Python, each block through ``pandas.read_csv``,
    - the same with ``np.fromstring`` as the block parser,
    - ``pandas.read_csv(path, skiprows=..., nrows=...)`` per snapshot.
-   Each is timed best of ``--repeat``, the readers taking turns, in this one run; the table
-   gives MB/s and the ratio of each time to plain pandas' ("as fast as pandas": near 1).
+   Each is timed (CPU time of the process, and the wall clock) best of ``--repeat``, the
+   readers taking turns, in this one run; the table gives MB/s and the ratio of each time to
+   plain pandas' ("as fast as pandas": near 1).
 2. Memory: a child process reads the whole dump with ``iter_local`` and reports its peak
    resident memory, and so does one that reads only its first two snapshots; memory bounded
    by one snapshot means the two peaks differ by about a snapshot, not by the file.
@@ -228,7 +229,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mb", type=float, default=50.0, help="size of the plain dump, MB")
     ap.add_argument("--rows", type=int, default=6000)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-liggghts", action="store_true")
     ap.add_argument("--no-gzip", action="store_true")
     args = ap.parse_args(argv)
@@ -258,21 +259,26 @@ def main(argv=None) -> int:
             if not (fn is read_pandas_skiprows and kind == "gzip")]
         # round robin, best of --repeat: the machine's load drifts, so each reader sees the
         # same drift, and the ratios to pandas come from the same minutes
-        times: dict[tuple[str, str], list[float]] = {}
+        # CPU time of this process (each reader is single-threaded), so that other jobs on
+        # the machine weigh less than on the wall clock, which is kept beside it
+        times: dict[tuple[str, str], list[tuple[float, float]]] = {}
         for _ in range(args.repeat):
             for label, fn, kind, path in readers:
-                t = time.perf_counter()
+                t, w = time.process_time(), time.perf_counter()
                 n = fn(path)
-                times.setdefault((label, kind), []).append(time.perf_counter() - t)
+                times.setdefault((label, kind), []).append(
+                    (time.process_time() - t, time.perf_counter() - w))
                 assert n == expect, (label, n, expect)
         for (label, kind), ts in times.items():
-            sec = min(ts)
+            sec = min(c for c, _ in ts)
             results.append({"reader": label, "file": kind, "seconds": sec,
+                            "wall_seconds": min(w for _, w in ts),
                             "mb_per_s": mb / sec, "snapshots_per_s": snapshots / sec})
         for r in results:
             ref = next(x for x in results if x["reader"] == "pandas.read_csv per block"
                        and x["file"] == r["file"])
             r["ratio_to_pandas"] = r["seconds"] / ref["seconds"]
+            r["wall_ratio_to_pandas"] = r["wall_seconds"] / ref["wall_seconds"]
         rows_all, peak_all = peak_memory(plain, 0)
         rows_two, peak_two = peak_memory(plain, 2)
         assert rows_all == expect and rows_two == 2 * args.rows
@@ -286,10 +292,14 @@ def main(argv=None) -> int:
     print(f"pair dump: {snapshots} snapshots x {args.rows} contacts x 22 columns, "
           f"{mb:.1f} MB plain; best of {args.repeat}; {os.cpu_count()} cores, "
           f"python {sys.version.split()[0]}")
-    print(f"{'reader':34s} {'file':6s} {'s':>8s} {'MB/s':>8s} {'snap/s':>8s} {'/pandas':>8s}")
+    print("CPU seconds of the reading process, best of the runs; MB/s and the ratio to plain "
+          "pandas from them; the wall clock's ratio last")
+    print(f"{'reader':34s} {'file':6s} {'cpu s':>8s} {'MB/s':>8s} {'snap/s':>8s} {'/pandas':>8s}"
+          f" {'wall':>8s}")
     for r in results:
         print(f"{r['reader']:34s} {r['file']:6s} {r['seconds']:8.3f} {r['mb_per_s']:8.1f} "
-              f"{r['snapshots_per_s']:8.1f} {r['ratio_to_pandas']:8.2f}")
+              f"{r['snapshots_per_s']:8.1f} {r['ratio_to_pandas']:8.2f} "
+              f"{r['wall_ratio_to_pandas']:8.2f}")
     print(f"memory: peak RSS reading the whole {mb:.0f} MB file {peak_all:.0f} MB, reading its "
           f"first 2 snapshots {peak_two:.0f} MB (one snapshot is {mb / snapshots:.1f} MB of text)")
     print(f"taplab contacts (R* from the contact network, checks, statistics): "
