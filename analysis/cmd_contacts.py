@@ -84,8 +84,9 @@ def register(subparsers) -> None:
                         "snapshots are used and a warning names the incomplete one)")
     p.add_argument("--no-check", action="store_true",
                    help="report failed data checks (history not perpendicular to the normal "
-                        "force, k_t |history| above mu F_n, a k_t unlike the material's) as "
-                        "warnings instead of errors")
+                        "force, F_n unlike k_n delta of the material given, k_t |history| above "
+                        "mu F_n, contacts sliding at another friction) as warnings instead of "
+                        "errors")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object with the files, the warnings and a list of "
                         "snapshots instead of a table")

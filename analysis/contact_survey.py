@@ -280,6 +280,12 @@ class Survey:
     # ------------------------------------------------------------------ rows
 
     def __iter__(self) -> Iterator[dict]:
+        """One row per snapshot of the FILEs, in order: ``file``, ``kind``, ``index`` (per
+        file), ``timestep``, the statistics of :meth:`RestStateStats.summary
+        <taplab.analysis.contacts.RestStateStats.summary>`, ``radius_source`` (the source of
+        most R*: see :mod:`taplab.analysis.contact_radii`), ``radius_sources`` (counts),
+        ``n_estimated_radii``; with walls ``walls_file`` and ``walls_index``, with atoms
+        ``atoms_timestep``. ``infos`` and ``warnings`` fill as the rows are made."""
         o = self.options
         atoms = (StepMatcher(o.atoms, lambda: iter_custom(o.atoms),
                              lambda e: self._truncated(e, None)) if o.atoms else None)
