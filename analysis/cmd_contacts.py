@@ -1,14 +1,19 @@
 """``taplab contacts``: per-snapshot contact statistics of any LIGGGHTS pair or wall dump.
 
 The command parses its options and prints; what it computes is
-:class:`taplab.analysis.contact_survey.Survey`.
+:class:`taplab.analysis.pipeline.contact_survey.Survey`.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 
+from taplab.analysis.contacts import COULOMB_TOLERANCE, Material
+from taplab.analysis.pipeline.contact_survey import Survey, SurveyOptions
+from taplab.workflow.dumps import parse_keywords
 from taplab.workflow.errors import InputError
+from taplab.workflow.store import jsonable
 
 HELP = "summarise the contacts of LIGGGHTS pair/wall dumps, snapshot by snapshot"
 
@@ -93,11 +98,7 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _options(args):
-    from taplab.analysis.contact_survey import SurveyOptions
-    from taplab.analysis.contacts import COULOMB_TOLERANCE, Material
-    from taplab.workflow.dumps import parse_keywords
-
+def _options(args) -> SurveyOptions:
     if args.history_size < 0:
         raise InputError("--history-size", args.history_size, ">= 0 (0 infers it)")
     if args.n_particles is not None and args.n_particles < 1:
@@ -123,23 +124,17 @@ def _options(args):
 
 def run(args) -> int:
     """Entry point of ``taplab contacts``."""
-    import json
-
-    from taplab.analysis.contact_survey import Survey
-
     survey = Survey(args.files, _options(args),
                     warn=lambda text: print(f"taplab contacts: warning: {text}",
                                             file=sys.stderr))
     survey.validate()
     if args.json:
         rows = list(survey)
-        from taplab.workflow.store import _jsonable
-
         json.dump({"material": {"youngs_modulus_pa": args.youngs_modulus,
                                 "poisson_ratio": args.poisson, "friction": args.friction},
                    "files": [i.as_dict() for i in survey.infos],
                    "warnings": survey.warnings,
-                   "snapshots": _jsonable(rows)}, sys.stdout, indent=2)
+                   "snapshots": jsonable(rows)}, sys.stdout, indent=2)
         sys.stdout.write("\n")
         return 0
     width = max(len("file"), *(len(f) for f in args.files))

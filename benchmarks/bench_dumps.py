@@ -214,8 +214,8 @@ def peak_memory(path: Path, snapshots: int) -> tuple[int, float]:
 
 def survey_cost(path: Path, snapshots: int) -> float:
     """Seconds per snapshot of taplab contacts (no atoms: R* from the contact network)."""
-    from taplab.analysis.contact_survey import Survey, SurveyOptions
     from taplab.analysis.contacts import Material
+    from taplab.analysis.pipeline.contact_survey import Survey, SurveyOptions
 
     opts = SurveyOptions(Material(1e8, 0.25, 0.5))
     t = time.perf_counter()

@@ -5,6 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from taplab.workflow import protocol, render_all, store
+from taplab.workflow.errors import InputError
+from taplab.workflow.layout import PARAMS
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -19,9 +23,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from taplab.workflow import protocol, render_all, store
-    from taplab.workflow.errors import InputError
-
     # argparse hands '--np=--' through as [] without calling type=int
     if not isinstance(args.np, int) or args.np < 1:
         raise InputError("--np", args.np, "an integer >= 1")
@@ -32,7 +33,7 @@ def main(args: argparse.Namespace) -> int:
             target = out / rel
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_text(text)
-        store.write_json_atomic(out / "params.json", proto.as_dict())
+        store.write_json_atomic(out / PARAMS, proto.as_dict())
         for rel in files:
             print(out / rel)
     return 0

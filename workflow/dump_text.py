@@ -130,7 +130,7 @@ class Snapshot:
 
     def to_frame(self):
         """Return the columns as a ``pandas.DataFrame`` (vectors split into ``_x, _y, _z``)."""
-        from taplab.workflow.dumps import columns_frame
+        from taplab.workflow.dumps import columns_frame  # import cycle: dumps imports this
 
         frame = columns_frame(self.columns)
         frame.attrs.update(path=self.path, index=self.index, timestep=self.timestep)

@@ -13,9 +13,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from taplab.analysis.packing import Window, phi_bulk, phi_surface
 from taplab.workflow import dumps, layout, store
 from taplab.workflow.errors import SimulationError
+from taplab.workflow.packing import Window, phi_bulk, phi_surface
 
 _DUMP_RE = re.compile(r"(particles|pairs|walls)_(\d+)\.dump$")
 

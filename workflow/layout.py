@@ -37,11 +37,18 @@ H5 = "run.h5"
 FIGURES = "figures"
 STAGES = "stages"
 LOCK = "lock"
+#: Group of run.h5 (and of a segment's states.h5) holding the kept rest states.
+STATES = "states"
+
+
+def tap_name(tap: int) -> str:
+    """``TTTTTT``: the name of a per-tap group (a kept state, its contact analysis)."""
+    return f"{tap:06d}"
 
 
 def state_key(tap: int) -> str:
     """Name of the HDF5 group of the rest state after tap ``tap`` (0 = before any tap)."""
-    return f"states/{tap:06d}"
+    return f"{STATES}/{tap_name(tap)}"
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,11 @@ else ``~/.cache/taplab/stages``. Files are hard-linked when cache and run share 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import shutil
+import threading
+from importlib import resources
 from pathlib import Path
 
 COMPLETE = "COMPLETE"
@@ -19,8 +22,6 @@ COMPLETE = "COMPLETE"
 
 def code_key() -> str:
     """Digest of the deck templates: a cached stage is only reused by the same decks."""
-    import hashlib
-    from importlib import resources
 
     h = hashlib.sha256()
     root = resources.files("taplab.inputs") / "templates"
@@ -72,7 +73,8 @@ def store(root: Path | None, key: str, stage_dir: Path) -> None:
     if (root / key / COMPLETE).exists():
         return
     root.mkdir(parents=True, exist_ok=True)
-    tmp = root / f".{key}.{os.getpid()}.part"
+    # per process and thread: the runs of a replica set store from threads of one process
+    tmp = root / f".{key}.{os.getpid()}-{threading.get_ident()}.part"
     with contextlib.suppress(FileNotFoundError):
         shutil.rmtree(tmp)
     try:
