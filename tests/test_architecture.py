@@ -51,9 +51,7 @@ H5_OPENERS = {
 
 MAX_LINES = 500
 #: Modules over MAX_LINES for now, and why.
-TOO_LONG_FOR_NOW = {
-    "workflow/dumps.py": "another branch splits the dump readers (contact-dump reader work)",
-}
+TOO_LONG_FOR_NOW: dict[str, str] = {}
 
 #: Names of a run's files and groups, spelt in workflow/layout.py only.
 RUN_NAMES = re.compile(r"(^|/)(run\.h5|params\.json|summary\.json)$|^/?states/")
