@@ -3,7 +3,8 @@ SHELL := /bin/bash
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-APT_PKGS := liggghts openmpi-bin libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 libxrender1 libgomp1
+APT_PKGS := liggghts openmpi-bin libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 libxrender1 libgomp1 \
+            chromium
 STAMP_APT := $(VENV)/.apt-done
 STAMP_PIP := $(VENV)/.pip-done
 DEMO_OUT ?= demo-run
@@ -13,10 +14,10 @@ NP ?= $(shell nproc 2>/dev/null | awk '{print ($$1 > 1) ? 2 : 1}')
 
 setup: $(STAMP_PIP)
 
-$(STAMP_APT):
+$(STAMP_APT): Makefile
 	@mkdir -p $(VENV)
 	@if ! command -v liggghts >/dev/null || ! command -v mpirun >/dev/null \
-	   || ! ldconfig -p | grep -q libEGL_mesa; then \
+	   || ! ldconfig -p | grep -q libEGL_mesa || ! command -v chromium >/dev/null; then \
 	  echo "installing Debian packages: $(APT_PKGS)"; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] && echo "" || echo sudo ); \
 	  $$SUDO apt-get update -qq && \

@@ -1,4 +1,4 @@
-"""Shared fixtures: the real LIGGGHTS binary and one tiny run reused by many tests."""
+"""Shared fixtures: the real LIGGGHTS binary, chromium, and one tiny run reused by many tests."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import shutil
 from pathlib import Path
 
+import browser
 import pytest
 
 DATA = Path(__file__).parent / "data"
@@ -19,15 +20,21 @@ def _liggghts() -> str | None:
     return shutil.which(os.environ.get("TAPLAB_LIGGGHTS", "liggghts"))
 
 
+#: Markers whose tests need a program, the program's finder and what to say when it is missing.
+NEEDS = {"liggghts": (_liggghts, "LIGGGHTS not installed (make setup installs it)"),
+         "browser": (browser.chromium, "chromium not installed (make setup installs it)")}
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    if _liggghts():
-        return
     if os.environ.get("CI"):
-        return  # in CI a missing LIGGGHTS must fail loudly, not skip
-    skip = pytest.mark.skip(reason="LIGGGHTS not installed (make setup installs it)")
-    for item in items:
-        if "liggghts" in item.keywords:
-            item.add_marker(skip)
+        return  # in CI a missing LIGGGHTS or chromium must fail loudly, not skip
+    for marker, (find, reason) in NEEDS.items():
+        if find():
+            continue
+        skip = pytest.mark.skip(reason=reason)
+        for item in items:
+            if marker in item.keywords:
+                item.add_marker(skip)
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -42,6 +49,14 @@ def liggghts_bin() -> str:
     exe = _liggghts()
     if exe is None:
         pytest.fail("LIGGGHTS binary not found")
+    return exe
+
+
+@pytest.fixture(scope="session")
+def chromium_bin() -> str:
+    exe = browser.chromium()
+    if exe is None:
+        pytest.fail("chromium not found (make setup installs it from Debian)")
     return exe
 
 

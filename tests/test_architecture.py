@@ -5,9 +5,10 @@
    strings; a missing one is an error, tested below.)
 2. Run directories are read through :class:`taplab.workflow.rundata.RunData`: ``h5py.File``
    is opened only by RunData and by the writers listed in :data:`H5_OPENERS`; the names of a
-   run's files and groups (``run.h5``, ``params.json``, ``summary.json``, ``states/...``) are
-   spelt only in ``workflow/layout.py``; the physics modules of ``analysis`` (all but
-   ``pipeline/`` and the ``cmd_*`` commands) import neither h5py nor RunData nor the layout.
+   run's files and groups (``run.h5``, ``params.json``, ``summary.json``, ``fit.json``,
+   ``states/...``) are spelt only in ``workflow/layout.py``; the physics modules of
+   ``analysis`` (all but ``pipeline/`` and the ``cmd_*`` commands) import neither h5py nor
+   RunData nor the layout.
 3. Nothing imports a ``cmd_*`` module: commands are leaves.
 4. No module, test or benchmark uses another taplab module's ``_private`` names.
 5. In-function imports are for heavy third-party packages only (:data:`HEAVY`), and the
@@ -56,7 +57,7 @@ TOO_LONG_FOR_NOW = {
 }
 
 #: Names of a run's files and groups, spelt in workflow/layout.py only.
-RUN_NAMES = re.compile(r"(^|/)(run\.h5|params\.json|summary\.json)$|^/?states/")
+RUN_NAMES = re.compile(r"(^|/)(run\.h5|params\.json|summary\.json|fit\.json)$|^/?states/")
 
 
 @dataclass(frozen=True)

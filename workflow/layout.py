@@ -4,6 +4,7 @@ A run directory ``RUN/`` holds::
 
     params.json        canonical parameters of the whole protocol (its hash names the run)
     summary.json       per-tap table and headline numbers (rewritten atomically)
+    fit.json           what ``taplab fit`` measured (alpha, beta, tau, the trap model's x)
     run.h5             everything parsed from LIGGGHTS, units as attributes (rewritten atomically)
     figures/*.png      plots written by analyze / fit / model / render
     stages/NN-name/    one folder per stage: deck(s), log(s), restart files, raw dumps
@@ -33,6 +34,8 @@ from pathlib import Path
 
 PARAMS = "params.json"
 SUMMARY = "summary.json"
+#: Written by ``taplab fit`` (a run's fit, or a sweep's rows, one per member).
+FIT = "fit.json"
 H5 = "run.h5"
 FIGURES = "figures"
 STAGES = "stages"
@@ -64,6 +67,10 @@ class RunLayout:
     @property
     def summary(self) -> Path:
         return self.root / SUMMARY
+
+    @property
+    def fit(self) -> Path:
+        return self.root / FIT
 
     @property
     def h5(self) -> Path:

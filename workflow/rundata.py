@@ -319,6 +319,27 @@ class RunData:
             self._summary = data if isinstance(data, dict) else {}
         return self._summary
 
+    def fit_json(self) -> dict[str, Any]:
+        """``fit.json`` as ``taplab fit`` wrote it, ``{}`` when the run was not fitted.
+
+        Also the fit of a sweep directory (one row per member), or of a set of replicas.
+
+        Raises
+        ------
+        DataError
+            When the file exists but is not a JSON object (rerun ``taplab fit``).
+        """
+        path = self.layout.fit
+        if not path.is_file():
+            return {}
+        try:
+            data = store.read_json(path)
+        except ValueError as exc:
+            raise DataError(f"{path} is damaged ({exc}); rerun taplab fit") from None
+        if not isinstance(data, dict):
+            raise DataError(f"{path} holds no JSON object; rerun taplab fit")
+        return data
+
     def write_summary(self, summary: dict[str, Any]) -> None:
         """Replace ``summary.json`` (atomically)."""
         store.write_json_atomic(self.layout.summary, summary)

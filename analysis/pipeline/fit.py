@@ -19,10 +19,12 @@ from taplab.analysis.figures import fit as fit_figures
 from taplab.analysis.pipeline import fit_trap, readers
 from taplab.workflow import store
 from taplab.workflow.errors import ConfigError, DataError, InputError, TaplabError
+from taplab.workflow.layout import FIT
 from taplab.workflow.rundata import RunData
 from taplab.workflow.rundir import holder
 
-FIT_JSON = "fit.json"
+#: The fit of a run (or of a sweep), in the run directory.
+FIT_JSON = FIT
 
 
 @dataclass

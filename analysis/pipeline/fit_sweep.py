@@ -82,7 +82,7 @@ def fit_sweep(root: str | Path, options: FitOptions | None = None,
             say(line)
         fits.append(fit)
         fitted.append(member)
-        rows.append(_row(member, sweeps.label(member), fit))
+        rows.append(member_row(member, sweeps.label(member), fit))
     if not rows:
         raise InputError("RUN", str(root), "a sweep with at least one member that can be "
                          f"fitted; none could: {failed[0]['message']}")
@@ -109,7 +109,13 @@ def describe_sweep(out: dict) -> list[str]:
     return lines
 
 
-def _row(member: Path, label: str, fit: dict) -> dict:
+def member_row(member: Path, label: str, fit: dict) -> dict:
+    """The row of ``SWEEP/fit.json`` of one member from its own fit (as :func:`fit_run` returns).
+
+    phi_s, alpha and beta with their 95 % intervals (raw and Hertz-rescaled), how many tau
+    were measured and how many lie beyond the longest lag, tau at :data:`TW_COMPARE`, and the
+    trap model's x.
+    """
     hz = fit.get("hertz_rescaled", {})
     trap = fit.get("trap_model", {})
     row = {"run": str(member), "label": label, "phi_s": fit.get("phi_s"),

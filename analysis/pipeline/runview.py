@@ -252,6 +252,15 @@ def displacement(run: RunView, tap: int, since: int, affine: bool = False) -> np
     return u
 
 
+#: The datasets a state's pair contacts need to be drawn (a state may be kept without them).
+CONTACT_DATASETS = ("id_i", "id_j", "pos_i", "pos_j", "force_normal")
+
+
+def has_contacts(run: RunView, tap: int) -> bool:
+    """Whether state ``tap`` was kept with its pair contacts (see :data:`CONTACT_DATASETS`)."""
+    return all(run.has(tap, "pairs", name) for name in CONTACT_DATASETS)
+
+
 def contact_segments(run: RunView, tap: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Particle-particle and particle-wall contacts as segments with |f_n| (N)."""
     p0 = run.read(tap, "pairs", "pos_i")
@@ -329,6 +338,8 @@ def colour_ranges(run: RunView, key: str, taps: Sequence[int] | None = None,
     hi, total, count = 0.0, 0.0, 0
     for tap in use:
         if key == "force":
+            if not has_contacts(run, tap):
+                continue  # a state kept without its contacts (keep_contacts) has no forces
             fn = contact_segments(run, tap)[2]
             if len(fn):
                 hi = max(hi, float(np.percentile(fn, SCALE_PERCENTILE["force"])))
