@@ -493,4 +493,4 @@ def test_real_run_contacts_scenes_vtk_and_report(real_run: Path, render_ok: None
         assert len(beads.points) == len(h5[f"states/{last:06d}/particles/id"])
     assert len(files) == 6
     page = report.write_report(real_run, size=(200, 200)).read_text()
-    assert "<h2>Rendered scenes</h2>" in page and "stages" in page
+    assert '<section id="scenes">' in page and "Protocol stages" in page

@@ -248,8 +248,8 @@ def test_sweep_page_has_the_rows_the_figures_and_a_section_per_member(tmp_path: 
     store.write_json_atomic(sweep / "fit.json", {
         "sweep": str(sweep), "members": rows, "figures": ["figures/fit_exponents.png"],
         "not_fitted": [{"label": "taps=40", "message": "run.kept_rest_states = 3"}]})
-    out = report.write_report(sweep, scenes=False)
-    page = out.read_text()
+    assert main(["report", str(sweep), "--no-scenes"]) == 0
+    page = (sweep / "report.html").read_text()
     assert "<title>taplab sweep sweep</title>" in page
     assert "2 runs, one per value of taps" in page
     table = page[page.index("<h3>Members</h3>"):page.index("</table>",
@@ -257,7 +257,7 @@ def test_sweep_page_has_the_rows_the_figures_and_a_section_per_member(tmp_path: 
     assert '<a href="taps=5/report.html">taps=5</a>' in table
     assert "0.44 [0.37, 0.51]" in table and "12.5" in table
     assert "not fitted: run.kept_rest_states = 3" in table
-    assert "paper (experiment)" in table and "≈ 0.8 ± 0.2" in table
+    assert "paper (experiment)" in table and "≈ 0.8 ± 0.2, whatever φ_s" in table
     assert (sweep / "taps=5" / "report.html").is_file()  # the members' pages, written too
     order = _ids(page, "result", "tau", "member-taps=5", "member-taps=40", "details")
     assert order == sorted(order)

@@ -11,6 +11,7 @@ import base64
 import shutil
 from pathlib import Path
 
+import h5py
 import pytest
 from browser import PageCheck, check_page
 from report_pages import dress_run, png
@@ -87,9 +88,19 @@ def test_report_of_the_tiny_run_reads_well(tiny_run: Path, tmp_path: Path,
     run = tmp_path / "tiny"
     shutil.copytree(tiny_run, run, symlinks=True)
     assert main(["analyze", str(run)]) == 0
+    # As make demo's compaction and reset do (keep_contacts), keep the first and the last
+    # state without their contacts: the scenes must show the last state that has them.
+    with h5py.File(run / "run.h5", "r") as h5:
+        kept = sorted(int(k) for k in h5["states"])
+        links = [h5["states"].get(f"{t:06d}", getlink=True) for t in (kept[0], kept[-1])]
+    for link in links:
+        with h5py.File(run / link.filename, "a") as seg:
+            for group in ("pairs", "walls"):
+                del seg[link.path][group]
     assert main(["report", str(run)]) == 0  # tiny keeps too few states for taplab fit
     text = (run / "report.html").read_text()
     assert "not rendered" not in text and "not measured" in text
+    assert f"scenes/forces_{kept[-2]:06d}.png" in text
     assert "the fit needs &gt;= 6" in text
     _assert_reads_well(run / "report.html", chromium_bin,
                        len(list(report.embedded_images(text))))

@@ -23,6 +23,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from taplab.analysis.compaction import phi_column
 from taplab.analysis.compaction import phi_s as phi_s_of
 from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, tau_at
 from taplab.analysis.pipeline.report_html import is_number, num
@@ -232,28 +233,30 @@ def _columns(taps: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:
 
 
 def phi_rows(src: Sources, stage: str | None, gentle: Sequence[Mapping[str, Any]]) -> list[Row]:
-    """phi_s, and how much the gentle taps compacted the pile."""
+    """phi_s, and how much the gentle taps compacted the pile (from the tap table alone)."""
     q = "φ_s, packing fraction when the gentle taps start"
     agg = aggregated(src.fit, *AGGREGATE_NAMES["phi_s"])
     taps = taps_of(src.summary)
     initial = src.summary.get("initial")
-    value = src.fit.get("phi_s")
-    remark = "from fit.json"
-    if not is_number(value) and stage is not None and taps:
-        value = phi_s_of(_columns(taps), stage, initial if isinstance(initial, dict) else {})
-        remark = "from the tap table of summary.json"
+    columns = _columns(taps)
+    start = (phi_s_of(columns, stage, initial if isinstance(initial, dict) else {})
+             if stage is not None and taps else None)
+    value, remark = src.fit.get("phi_s"), "from fit.json"
+    if not is_number(value):
+        value, remark = start, "from the tap table of summary.json"
     rows = [Row(q, agg, PAPER_PHI) if agg else
             Row(q, num(value, 4), PAPER_PHI, "", remark) if is_number(value)
             else missing(q, "no packing fraction in summary.json or fit.json", PAPER_PHI)]
     q = "compaction by the gentle taps, Δφ"
-    phis = [float(t["phi_bulk"]) for t in gentle if is_number(t.get("phi_bulk"))]
-    if is_number(value) and phis:
-        rows.append(Row(q, f"{float(phis[-1]) - float(value):+.2g} over {len(phis)} taps "
-                        f"(φ {num(value, 4)} → {num(phis[-1], 4)})", PAPER_COMPACTION,
-                        MODEL_COMPACTION))
+    col = phi_column(columns)
+    phis = [float(t[col]) for t in gentle if col and is_number(t.get(col))]
+    if is_number(start) and phis:
+        rows.append(Row(q, f"{phis[-1] - float(start):+.2g} over {len(phis)} taps "
+                        f"(φ {num(start, 4)} → {num(phis[-1], 4)})", PAPER_COMPACTION,
+                        MODEL_COMPACTION, f"{col} of summary.json"))
     elif not agg:
         rows.append(missing(q, "no packing fraction of the gentle taps in summary.json",
-                             PAPER_COMPACTION, MODEL_COMPACTION))
+                            PAPER_COMPACTION, MODEL_COMPACTION))
     return rows
 
 

@@ -242,8 +242,11 @@ td, th { border: 1px solid #ddd; padding: .25em .6em; text-align: left; vertical
 th { background: #f6f6f6; }
 table.kv { width: 100%; table-layout: fixed; } table.kv td { overflow-wrap: anywhere; }
 table.kv td.key { width: 34%; font-family: monospace; color: #444; }
-table.records td, table.records th { white-space: nowrap; } td.gap { text-align: center;
+table.records td, table.records th { white-space: nowrap; } td.gap { text-align: left;
 color: #888; }
+table.members td, table.members th { white-space: normal; min-width: 4em; }
+table.members td:first-child { white-space: nowrap; }
+table.members tr.paper td { color: #555; font-style: italic; }
 .scroll { overflow-x: auto; max-width: 100%; margin: .4em 0 1em; }
 .scroll table { margin: 0; }
 table.headline { width: 100%; table-layout: fixed; font-size: .92em; }

@@ -21,14 +21,7 @@ from urllib.parse import quote
 from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, member_row
 from taplab.analysis.pipeline.report_data import ReportData, collect
 from taplab.analysis.pipeline.report_figures import find_figures
-from taplab.analysis.pipeline.report_headline import (
-    PAPER_ALPHA,
-    PAPER_BETA,
-    PAPER_PHI,
-    PAPER_TAU,
-    PAPER_X,
-    run_headline,
-)
+from taplab.analysis.pipeline.report_headline import run_headline
 from taplab.analysis.pipeline.report_html import (
     Detail,
     Page,
@@ -98,8 +91,10 @@ COLUMNS: tuple[tuple[str, str, str | None], ...] = (
     ("α, Hertz", "alpha_hertz", "alpha_hertz_ci95"),
     ("β, Hertz", "beta_hertz", "beta_hertz_ci95"),
 )
-PAPER_ROW = {"phi_s": PAPER_PHI, "alpha": PAPER_ALPHA, "beta": PAPER_BETA,
-             f"tau_at_tw.{TW_COMPARE[0]}": PAPER_TAU, "dsigma_over_sigma0": PAPER_X}
+#: The paper's values under the columns (in short: the headline of a run has them in full).
+PAPER_ROW = {"phi_s": "several, above 0.64", "alpha": "≈ 0.8 ± 0.2, whatever φ_s",
+             "beta": "1.2 ± 0.2", f"tau_at_tw.{TW_COMPARE[0]}": "rather insensitive to φ_s",
+             "dsigma_over_sigma0": "1/20 (Fig. 4)"}
 
 
 def _value(row: Mapping[str, Any], key: str) -> Any:
@@ -116,19 +111,24 @@ def _cell(row: Mapping[str, Any], key: str, ci: str | None) -> str:
 
 def members_table(rows: Sequence[Mapping[str, Any]], not_fitted: Sequence[Mapping[str, Any]],
                   links: Mapping[str, str]) -> str:
-    """The rows of a sweep's fit.json as a table (scrolling in its box), the paper's last."""
-    heads = "".join(f"<th>{html.escape(h)}</th>" for h, _, _ in COLUMNS)
+    """The rows of a sweep's fit.json as a table (scrolling in its box), the paper's last.
+
+    The Hertz-rescaled columns are left out when no member has a value there.
+    """
+    columns = [c for c in COLUMNS if not c[1].endswith("_hertz")
+               or any(_value(r, c[1]) is not None for r in rows)]
+    heads = "".join(f"<th>{html.escape(h)}</th>" for h, _, _ in columns)
     body = []
     for r in rows:
         label = str(r.get("label"))
-        cells = "".join(f"<td>{html.escape(_cell(r, k, ci))}</td>" for _, k, ci in COLUMNS)
+        cells = "".join(f"<td>{html.escape(_cell(r, k, ci))}</td>" for _, k, ci in columns)
         body.append(f"<tr><td>{links.get(label, html.escape(label))}</td>{cells}</tr>")
     for r in not_fitted:
         label = str(r.get("label"))
         body.append(f"<tr><td>{links.get(label, html.escape(label))}</td>"
-                    f'<td class="missing" colspan="{len(COLUMNS)}">not fitted: '
+                    f'<td class="missing" colspan="{len(columns)}">not fitted: '
                     f"{html.escape(str(r.get('message', '')))}</td></tr>")
-    paper = "".join(f"<td>{html.escape(PAPER_ROW.get(k, ''))}</td>" for _, k, _ in COLUMNS)
+    paper = "".join(f"<td>{html.escape(PAPER_ROW.get(k, ''))}</td>" for _, k, _ in columns)
     body.append(f'<tr class="paper"><td>paper (experiment)</td>{paper}</tr>')
     return scroll(f'<table class="records members"><thead><tr><th>member</th>{heads}</tr>'
                   f"</thead><tbody>{''.join(body)}</tbody></table>")
