@@ -123,6 +123,21 @@ def test_aggregated_fit_shows_mean_and_sem() -> None:
     assert rows["α, stretching exponent of g(t_w, t)"] == "0.71 ± 0.04 (mean ± sem of 4)"
     assert rows["β, τ ~ t_w^β"] == "1.15 ± 0.1 (mean ± sem of 4)"
     assert rows["coordination"] == "4.4 ± 0.05 (mean ± sem of 4)"  # a key no row takes
+    # F per tap over the packs, a count per quantity, tau at t_w keyed by t_w
+    fit = {"replicas": 4, "F_t_w": [0, 1, 2], "F_mean": [0.05, 0.03, 0.02],
+           "F_sem": [0.005, 0.004, 0.002], "F_avg_mean": 0.033, "F_avg_sem": 0.003,
+           "F_avg_n": 4, "x_mean": 0.04, "x_sem": 0.01, "x_n": 3,
+           "tau_at_tw_mean": {"10": 25.0, "100": None}, "tau_at_tw_sem": {"10": 4.0},
+           "tau_at_tw_n": {"10": 2}, "alpha_hertz_mean": 0.6, "alpha_hertz_sem": 0.1}
+    rows = {r.quantity: r for g in report_headline.run_headline(Sources(fit=fit))
+            for r in g.rows}
+    assert rows["yield fraction F per gentle tap"].run == (
+        "0.05 ± 0.005 → 0.02 ± 0.002, mean 0.033 ± 0.003 (3 taps; mean ± sem of 4)")
+    assert rows["trap model x = δσ/(μ σ0)"].run == "0.04 ± 0.01 (mean ± sem of 3)"
+    assert rows["τ at t_w = 10 gentle taps"].run == "25 ± 4 (mean ± sem of 2)"
+    assert not rows["τ at t_w = 100 gentle taps"].measured
+    assert rows["α, displacements rescaled to glass stiffness"].run.startswith("0.6 ± 0.1")
+    assert "F_avg" not in rows and "tau_at_tw" not in rows
 
 
 def test_null_control_fails_when_null_taps_yield_like_gentle_ones() -> None:

@@ -98,6 +98,19 @@ def test_scene_facts_come_from_the_parameters(tmp_path):
         r.material_params()
 
 
+def test_fit_json_is_read_when_there_and_a_damaged_one_says_so(tmp_path):
+    run = RunData(_run(tmp_path / "run", [("gentle", 5e-8, 3)], [0, 1]))
+    assert run.fit_json() == {}
+    store.write_json_atomic(run.layout.fit, {"alpha": {"value": 0.8}})
+    assert run.fit_json() == {"alpha": {"value": 0.8}}
+    run.layout.fit.write_text("[1, 2]")
+    with pytest.raises(DataError, match="no JSON object"):
+        run.fit_json()
+    run.layout.fit.write_text("{cut")
+    with pytest.raises(DataError, match="rerun taplab fit"):
+        run.fit_json()
+
+
 def test_a_damaged_run_h5_without_segments_says_so(tmp_path):
     run = _run(tmp_path / "a", [("gentle", 5e-8, 2)], kept=[0], params={})
     data = (run / "run.h5").read_bytes()

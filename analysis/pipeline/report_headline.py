@@ -33,6 +33,7 @@ from taplab.analysis.pipeline.report_numbers import (
     RowGroup,
     Sources,
     aggregated,
+    aggregated_series,
     first_block,
     fractions,
     get,
@@ -52,7 +53,7 @@ from taplab.analysis.pipeline.report_numbers import (
 #: gentle taps' mean F (a tap of amplitude 0 should make next to nothing slide).
 NULL_MAX_RATIO = 0.1
 
-#: Standard gravity [m/s^2], for the paper's Gamma.
+#: Gravity [m/s^2], for the Gamma of the paper's taps.
 G = 9.81
 
 # The paper's values (Kabla & Debrégeas, PRL 2004) and the trap model's (its Fig. 4).
@@ -104,7 +105,7 @@ def yield_rows(src: Sources, gentle: Sequence[Mapping[str, Any]]) -> list[Row]:
     first_model = get(trap, "first_tap", "F_first_model")
     model = MODEL_F + (f"; first tap at this run's x: {num(first_model)}"
                        if is_number(first_model) else "")
-    agg = aggregated(src.fit, *AGGREGATE_NAMES["F"])
+    agg = aggregated_series(src.fit) or aggregated(src.fit, *AGGREGATE_NAMES["F"])
     if agg:
         return [Row(q, agg, PAPER_F, model)]
     values = fractions(gentle)
@@ -151,7 +152,9 @@ def exponent_rows(src: Sources) -> list[Row]:
             _exponent_row(src, "beta", "β, τ ~ t_w^β", PAPER_BETA, m_beta,
                           src.fit.get("beta"))]
     hz = src.fit.get("hertz_rescaled")
-    if isinstance(hz, Mapping) and ("alpha" in hz or "beta" in hz):
+    if (isinstance(hz, Mapping) and ("alpha" in hz or "beta" in hz)) or any(
+            aggregated(src.fit, k) for k in ("alpha_hertz", "beta_hertz")):
+        hz = hz if isinstance(hz, Mapping) else {}
         for key, label in (("alpha", "α"), ("beta", "β")):
             rows.append(_exponent_row(src, key + "_hertz",
                                       f"{label}, displacements rescaled to glass stiffness",
@@ -169,7 +172,8 @@ def tau_rows(src: Sources) -> list[Row]:
         model = ""
         if isinstance(expo.get("t_w"), list) and tw in expo["t_w"]:
             model = f"{num(expo['tau'][expo['t_w'].index(tw)])} taps at this run's x"
-        agg = aggregated(src.fit, *AGGREGATE_NAMES[f"tau{tw}"])
+        agg = (aggregated(src.fit, *AGGREGATE_NAMES["tau"], key=str(tw))
+               or aggregated(src.fit, *AGGREGATE_NAMES[f"tau{tw}"]))
         if agg:
             rows.append(Row(q, agg, PAPER_TAU, model))
             continue

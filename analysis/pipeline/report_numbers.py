@@ -111,31 +111,66 @@ def replica_count(fit: Mapping[str, Any]) -> int | None:
     return len(n) if isinstance(n, (list, tuple)) else None
 
 
-def aggregated(fit: Mapping[str, Any], *names: str) -> str | None:
-    """``mean ± sem`` of the first of ``names`` whose ``NAME_mean`` ``fit`` holds."""
+def plus_minus(mean: Any, sem: Any) -> str:
+    """``mean ± sem`` (the mean alone without a number for the sem)."""
+    return num(mean) + (f" ± {num(sem, 2)}" if is_number(sem) else "")
+
+
+def _of(fit: Mapping[str, Any], n: Any) -> str:
+    n = n if isinstance(n, int) and not isinstance(n, bool) else replica_count(fit)
+    return f"mean ± sem of {n}" if n else "mean ± sem"
+
+
+def aggregated(fit: Mapping[str, Any], *names: str, key: str | None = None) -> str | None:
+    """``mean ± sem (mean ± sem of n)`` of the first of ``names`` whose ``NAME_mean`` is a number.
+
+    ``NAME_sem`` is its error and ``NAME_n`` how many runs had a value (else ``replicas``).
+    With ``key``, ``NAME_mean`` and the others are mappings and ``key`` is looked up in them
+    (``tau_at_tw_mean = {"10": ..., "100": ...}``).
+    """
     for name in names:
-        mean = fit.get(f"{name}_mean")
+        mean, sem, n = (fit.get(f"{name}_{part}") for part in ("mean", "sem", "n"))
+        if key is not None:
+            mean, sem, n = (v.get(key) if isinstance(v, Mapping) else None
+                            for v in (mean, sem, n))
         if is_number(mean):
-            sem = fit.get(f"{name}_sem")
-            text = num(mean) + (f" ± {num(sem, 2)}" if is_number(sem) else "")
-            n = replica_count(fit)
-            return text + (f" (mean ± sem of {n})" if n else " (mean ± sem)")
+            return f"{plus_minus(mean, sem)} ({_of(fit, n)})"
     return None
+
+
+def aggregated_series(fit: Mapping[str, Any], name: str = "F") -> str | None:
+    """``first → last, mean`` of a per-tap ``NAME_mean`` list (with ``NAME_sem``), if any.
+
+    The mean over the taps is ``NAME_avg_mean`` when ``fit`` holds it.
+    """
+    mean, sem = fit.get(f"{name}_mean"), fit.get(f"{name}_sem")
+    if not (isinstance(mean, list) and mean and all(is_number(v) for v in mean)):
+        return None
+    sem = sem if isinstance(sem, list) and len(sem) == len(mean) else [None] * len(mean)
+    text = f"{plus_minus(mean[0], sem[0])} → {plus_minus(mean[-1], sem[-1])}"
+    avg = fit.get(f"{name}_avg_mean")
+    if is_number(avg):
+        text += f", mean {plus_minus(avg, fit.get(f'{name}_avg_sem'))}"
+    n = fit.get(f"{name}_avg_n")
+    return f"{text} ({len(mean)} taps; {_of(fit, n)})"
 
 
 #: Aggregated names each headline row takes (the others are listed apart).
 AGGREGATE_NAMES: dict[str, tuple[str, ...]] = {
-    "F": ("F", "sliding_fraction"),
+    "F": ("F", "F_avg", "sliding_fraction"),
     "alpha": ("alpha",),
     "beta": ("beta",),
+    "alpha_hertz": ("alpha_hertz",),
+    "beta_hertz": ("beta_hertz",),
     "x": ("x", "dsigma_over_sigma0"),
     "phi_s": ("phi_s",),
+    "tau": ("tau_at_tw",),
     **{f"tau{tw}": (f"tau_at_tw_{tw}", f"tau_{tw}", f"tau_tw{tw}") for tw in TW_COMPARE},
 }
 
 
 def other_aggregates(fit: Mapping[str, Any]) -> RowGroup | None:
-    """Rows for the ``K_mean`` keys of ``fit`` that no headline row shows."""
+    """Rows for the numbers ``K_mean`` of ``fit`` that no headline row shows."""
     used = {n for names in AGGREGATE_NAMES.values() for n in names}
     rows = [Row(key[: -len("_mean")], aggregated(fit, key[: -len("_mean")]) or "")
             for key in fit if key.endswith("_mean") and key[: -len("_mean")] not in used

@@ -87,20 +87,25 @@ COLUMNS: tuple[tuple[str, str, str | None], ...] = (
     ("α [95 %]", "alpha", "alpha_ci95"),
     ("β [95 %]", "beta", "beta_ci95"),
     *((f"τ(t_w = {tw})", f"tau_at_tw.{tw}", None) for tw in TW_COMPARE),
-    ("x [95 %]", "dsigma_over_sigma0", "dsigma_over_sigma0_ci95"),
+    ("x [95 %]", "dsigma_over_sigma0|x", "dsigma_over_sigma0_ci95"),
     ("α, Hertz", "alpha_hertz", "alpha_hertz_ci95"),
     ("β, Hertz", "beta_hertz", "beta_hertz_ci95"),
 )
 #: The paper's values under the columns (in short: the headline of a run has them in full).
 PAPER_ROW = {"phi_s": "several, above 0.64", "alpha": "≈ 0.8 ± 0.2, whatever φ_s",
              "beta": "1.2 ± 0.2", f"tau_at_tw.{TW_COMPARE[0]}": "rather insensitive to φ_s",
-             "dsigma_over_sigma0": "1/20 (Fig. 4)"}
+             "dsigma_over_sigma0|x": "1/20 (Fig. 4)"}
 
 
 def _value(row: Mapping[str, Any], key: str) -> Any:
-    head, _, tail = key.partition(".")
-    v = row.get(head)
-    return v.get(tail) if tail and isinstance(v, Mapping) else v
+    """``row[key]``, ``key`` being ``a.b`` for ``row[a][b]`` and ``a|b`` for a, else b."""
+    for alt in key.split("|"):
+        head, _, tail = alt.partition(".")
+        v = row.get(head)
+        v = v.get(tail) if tail and isinstance(v, Mapping) else v
+        if v is not None:
+            return v
+    return None
 
 
 def _cell(row: Mapping[str, Any], key: str, ci: str | None) -> str:
