@@ -15,7 +15,8 @@ ramps of 1 cycle, fundamental of the square wave, Janssen overburden (94 Pa), qu
     cycles   10, 40 cycles per tap
     envelope hann; none (the kicked drive)
     freq     250 Hz at the same peak acceleration (amplitude x 16)
-    lid      0 (free surface), hydrostatic (177 Pa)
+    lid      0 (free surface), hydrostatic (177 Pa): on the compacted pack, and on a pack
+             compacted under that lid ("/own", not paired)
     dt       0.05 t_R
     quiet    1e-9 m g' d
     rolling  rolling friction 0.05 (cdt)
@@ -51,7 +52,9 @@ import refpack
 OUT = Path(__file__).parent / "out"
 REFERENCE_E = 6.3e10
 
-#: label -> (scene tables merged into the base scene, probe amplitude factor)
+#: label -> (scene tables merged into the base scene, probe amplitude factor); a label ending
+#: in "/own" prepares and compacts its own pack under its scene (not paired: the lid changes
+#: the compaction too)
 KNOBS: dict[str, tuple[dict, float]] = {
     "cycles=10": ({"vibration": {"cycles": 10}}, 1.0),
     "cycles=40": ({"vibration": {"cycles": 40}}, 1.0),
@@ -60,6 +63,8 @@ KNOBS: dict[str, tuple[dict, float]] = {
     "freq=250Hz": ({"vibration": {"frequency_hz": 250.0}}, 16.0),
     "lid=0": ({"cell": {"lid_pressure_pa": 0.0}}, 1.0),
     "lid=hydrostatic": ({"cell": {"overburden": "hydrostatic"}}, 1.0),
+    "lid=0/own": ({"cell": {"lid_pressure_pa": 0.0}}, 1.0),
+    "lid=hydrostatic/own": ({"cell": {"overburden": "hydrostatic"}}, 1.0),
     "dt=0.05": ({"numerics": {"dt_fraction": 0.05}}, 1.0),
     "quiet=1e-9": ({"relaxation": {"quiet_ratio": 1e-9}}, 1.0),
     "rolling=0.05": ({"beads": {"rolling_friction": 0.05}}, 1.0),
@@ -79,8 +84,9 @@ def run_knob(work: Path, pack: int, label: str, window: float, gentle: int) -> P
                                gentle_amplitude=50e-9 * amp_factor)
     proto = protocol.from_dict(doc)
     base = work / f"pack{pack}" / "E1e+07"
-    refpack.inject_prefix(Path(os.environ["TAPLAB_CACHE"]), base, proto)
-    out = work / "knobs" / f"pack{pack}" / label
+    if not label.endswith("/own"):
+        refpack.inject_prefix(Path(os.environ["TAPLAB_CACHE"]), base, proto)
+    out = work / "knobs" / f"pack{pack}" / label.replace("/", "-")
     t0 = time.perf_counter()
     s = Runner(proto, out, RunOptions(progress=False)).run()
     print(f"pack {pack} {label}: {s['status']}, LIGGGHTS {s['liggghts_time_s']:.0f} s "

@@ -123,7 +123,10 @@ def observe(root: Path, reanalyse: bool = False) -> dict[str, Any]:
     return {
         "n_particles": n, "n_taps": len(use), "F": float(np.mean(F)), "F_sem_taps": sem(F),
         "F_per_tap": [t["sliding_fraction"] for t in gentle],
-        "F_null": float(np.mean([t["sliding_fraction"] for t in null])) if null else None,
+        # the control is the null tap just before the gentle ones: the first null tap after
+        # a change of scene or modulus measures the change (an unloading, a re-settle)
+        "F_null": float(null[-1]["sliding_fraction"]) if null else None,
+        "F_null_first": float(null[0]["sliding_fraction"]) if null else None,
         "sliding_fraction_by_slip_m": {
             k: float(np.mean([t["sliding_fraction_by_slip_m"][k] for t in use])) for k in keys},
         "median_nonaffine_displacement_m": float(np.median(dr_med[1:])),
