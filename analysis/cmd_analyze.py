@@ -1,8 +1,8 @@
 """``taplab analyze RUN``: contact statistics, yield events and the model's inputs of a run.
 
 The work is :func:`taplab.analysis.pipeline.analyze.analyze_run` (what it writes is described
-there) and :func:`~taplab.analysis.pipeline.analyze.analyze_sweep`; this module parses the
-options and prints.
+there), :func:`~taplab.analysis.pipeline.analyze.analyze_sweep` and, for replica sets,
+:mod:`taplab.analysis.pipeline.analyze_replicas`; this module parses the options and prints.
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from taplab.analysis.pipeline.analyze import (
     analyze_sweep,
     describe,
 )
-from taplab.workflow import sweeps
+from taplab.analysis.pipeline.analyze_replicas import analyze_replica_set, analyze_replica_sweep
+from taplab.workflow import replicas, sweeps
 
 HELP = "contact statistics, yield fractions and omega_y / P_rej of a run into run.h5"
 
@@ -34,7 +35,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "and the distribution of renewed contacts P_rej. Results go to run.h5 under "
             "/analysis and figures to RUN/figures."))
     p.add_argument("run", metavar="RUN", help="run directory (holds params.json and run.h5), "
-                   "or a sweep's directory: every run directory in it is analysed")
+                   "or a sweep's directory: every run directory in it is analysed, or a replica "
+                   "set (taplab run --replicas N): every replica is analysed")
     p.add_argument("--slip-tolerance", type=float, default=None,
                    help="slip above which a contact slid, in units of its spring length at the "
                         "Coulomb limit mu F_n / k_t (default 1e-2)")
@@ -55,6 +57,12 @@ def run(args: argparse.Namespace) -> int:
                           coulomb_tolerance=args.coulomb_tolerance, depth_bins=args.depth_bins,
                           figures=not args.no_figures, ignore_lock=args.ignore_lock)
     root = Path(args.run)
+    if replicas.is_set(root):
+        analyze_replica_set(root, opts, progress=print)
+        return 0
+    if sweeps.replica_sets(root):
+        analyze_replica_sweep(root, opts, progress=print)
+        return 0
     if sweeps.members(root):
         analyze_sweep(root, opts, progress=print)
         return 0

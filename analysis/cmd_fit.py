@@ -1,8 +1,10 @@
 """``taplab fit RUN``: synthetic MSDWS, aging exponents, compaction laws and the trap model.
 
-The work is :func:`taplab.analysis.pipeline.fit.fit_run` (one run) and
-:func:`taplab.analysis.pipeline.fit_sweep.fit_sweep` (a sweep directory); this module parses
-the options and prints.
+The work is :func:`taplab.analysis.pipeline.fit.fit_run` (one run),
+:func:`taplab.analysis.pipeline.fit_sweep.fit_sweep` (a sweep directory),
+:func:`taplab.analysis.pipeline.fit_replicas.fit_replica_set` (a replica set) and
+:func:`taplab.analysis.pipeline.fit_replica_sweep.fit_replica_sweep` (a sweep of replica
+sets); this module parses the options and prints.
 """
 
 from __future__ import annotations
@@ -12,8 +14,10 @@ from pathlib import Path
 
 from taplab.analysis.dws import DEFAULT_L_OVER_LSTAR, HENE_WAVELENGTH, WATER_INDEX
 from taplab.analysis.pipeline.fit import FitOptions, describe, fit_run
+from taplab.analysis.pipeline.fit_replica_sweep import describe_replica_sweep, fit_replica_sweep
+from taplab.analysis.pipeline.fit_replicas import describe_replica_set, fit_replica_set
 from taplab.analysis.pipeline.fit_sweep import describe_sweep, fit_sweep
-from taplab.workflow import sweeps
+from taplab.workflow import replicas, sweeps
 
 HELP = "synthetic MSDWS g(t_w, t), tau(t_w), alpha, beta, compaction and trap-model fits"
 
@@ -30,7 +34,9 @@ def register(subparsers) -> None:
             "RUN/figures/fit_*.png."),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("run", type=Path, help="run directory (holds run.h5), or a sweep's "
-                   "directory: every run in it is fitted and drawn in one tau(t_w) figure")
+                   "directory: every run in it is fitted and drawn in one tau(t_w) figure, "
+                   "or a replica set (taplab run --replicas N): every replica is fitted and "
+                   "SET/fit.json holds their means and pack-to-pack standard errors")
     p.add_argument("--stage", default=None,
                    help="name of the probing stage whose taps count as t_w; None picks the "
                         "stage of weakest tap amplitude that has kept rest states")
@@ -83,6 +89,14 @@ def main(args: argparse.Namespace) -> int:
         displacement_scale=args.displacement_scale, clock=args.clock,
         fit_time_scale=args.fit_time_scale, compare=tuple(args.compare),
         figures=not args.no_figures)
+    if replicas.is_set(args.run):
+        for line in describe_replica_set(fit_replica_set(args.run, opts, progress=print)):
+            print(line)
+        return 0
+    if sweeps.replica_sets(args.run):
+        for line in describe_replica_sweep(fit_replica_sweep(args.run, opts, progress=print)):
+            print(line)
+        return 0
     if sweeps.members(args.run):
         out = fit_sweep(args.run, opts, progress=print)
         for line in describe_sweep(out):

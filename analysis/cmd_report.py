@@ -1,7 +1,7 @@
 """``taplab report RUN``: one self-contained HTML page of a run.
 
-The work is :func:`taplab.analysis.pipeline.report.write_report`; this module parses the
-options and prints.
+The work is :func:`taplab.analysis.pipeline.report.write_report` (of a replica set:
+:mod:`taplab.analysis.pipeline.report_replicas`); this module parses the options and prints.
 """
 
 from __future__ import annotations
@@ -23,7 +23,9 @@ def register(subparsers: Any) -> None:
             "summary numbers (summary.json), every figure under RUN/figures/ embedded as PNG, "
             "and rendered scenes of the last kept state (rendered first when missing)."),
     )
-    p.add_argument("run", type=Path, metavar="RUN", help="run directory")
+    p.add_argument("run", type=Path, metavar="RUN", help="run directory, or a replica set "
+                   "(taplab run --replicas N): its pack-to-pack numbers and figures, from "
+                   "SET/fit.json")
     p.add_argument("--out", type=Path, default=None,
                    help="HTML file to write (default: RUN/report.html)")
     p.add_argument("--no-scenes", action="store_true",

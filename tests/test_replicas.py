@@ -1,14 +1,18 @@
-"""Replica sets: independent packs of one protocol, side by side, resumable.
+"""Replica sets: independent packs of one protocol, side by side, resumable, aggregated.
 
-The LIGGGHTS tests run a ~60-bead pack: two replicas on two cores (``--jobs 2``), once
+The LIGGGHTS tests run a ~50-bead pack: two replicas on two cores (``--jobs 2``), once
 straight and once SIGKILLed mid-run and resumed; on one rank per replica LIGGGHTS is
-deterministic, so the resumed set must agree with the straight one bit for bit.
+deterministic, so the resumed set must agree with the straight one bit for bit. The straight
+set is then analysed, fitted (five gentle taps: the six rest states a fit needs) and reported
+as a set, through the command line.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -37,7 +41,7 @@ max_s = 2e-3
 kind = "prepare"
 [[stages]]
 kind = "gentle"
-taps = 2
+taps = 5
 restart_every = 1
 keep_contacts = "all"
 """
@@ -123,7 +127,7 @@ def test_a_replica_set_runs_two_different_packs_side_by_side(straight):
     for k in (1, 2):
         run = straight / f"replica={k}"
         s = json.loads((run / "summary.json").read_text())
-        assert s["status"] == "complete" and len(s["taps"]) == 2
+        assert s["status"] == "complete" and len(s["taps"]) == 5
         params = json.loads((run / "params.json").read_text())
         assert params["stages"][0]["seed"] == seeds[k - 1]
         with h5py.File(run / "run.h5") as h5:
@@ -167,3 +171,50 @@ def test_one_replica_of_a_set_runs_alone_as_a_job_array_task(tmp_path, straight)
     a = _states(straight / "replica=2" / "run.h5")
     b = _states(out / "replica=2" / "run.h5")
     assert a == b
+
+
+def _taplab(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "TAPLAB_CACHE": "off"}
+    return subprocess.run([sys.executable, "-m", "taplab.workflow.cli", *args], env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+#: The pile is 3 diameters deep: a probe slab of 4 diameters at mid-height, no wall margin.
+PROBE = ("--probe-height", "0.5", "--probe-thickness", "4", "--wall-margin", "0")
+
+
+@pytest.mark.liggghts
+def test_a_replica_set_is_analysed_fitted_and_reported_as_a_set(tmp_path, straight):
+    out = tmp_path / "set"
+    shutil.copytree(straight, out, symlinks=True)  # the straight set stays as it ran
+    res = _taplab("analyze", str(out), "--no-figures")
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.count("analysed 6 rest states") == 2
+    assert "mean F over the gentle taps" in res.stdout
+    res = _taplab("fit", str(out), *PROBE)
+    assert res.returncode == 0, res.stderr
+    assert "replica set: 2 packs" in res.stdout
+    fit = json.loads((out / "fit.json").read_text())
+    assert fit["replicas"] == 2 and [m["replica"] for m in fit["members"]] == [1, 2]
+    # each replica's own numbers: the sliding_fraction of its gentle taps in summary.json
+    own = []
+    for k in (1, 2):
+        s = json.loads((out / f"replica={k}" / "summary.json").read_text())
+        own.append([t["sliding_fraction"] for t in s["taps"] if t["stage"] == "gentle"])
+        assert (out / f"replica={k}" / "fit.json").is_file()
+    assert own[0] != own[1]  # two different packs
+    assert fit["F_t_w"] == [0, 1, 2, 3, 4] and fit["F_n"] == [2] * 5
+    a = np.asarray(own, float)
+    assert fit["F_mean"] == pytest.approx(a.mean(axis=0), rel=1e-14, abs=0)
+    assert fit["F_sem"] == pytest.approx(a.std(axis=0, ddof=1) / math.sqrt(2), rel=1e-12)
+    assert fit["F_avg_mean"] == pytest.approx(a.mean(), rel=1e-14)
+    # every quantity is either averaged or counted as missing, over both packs
+    for name in ("phi_s", "alpha", "beta", "x"):
+        assert fit[f"{name}_n"] + fit["missing"].get(name, 0) == 2
+    for f in fit["figures"]:
+        assert (out / f).stat().st_size > 1000
+    res = _taplab("report", str(out))
+    assert res.returncode == 0, res.stderr
+    page = (out / "report.html").read_text()
+    assert "Pack-to-pack numbers" in page and "replica=2" in page
+    assert page.count('src="data:image/png;base64,') == len(fit["figures"])

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -24,6 +25,7 @@ from typing import Any
 
 from taplab.workflow import store
 from taplab.workflow.errors import InputError
+from taplab.workflow.layout import PARAMS
 from taplab.workflow.protocol import Prepare, Protocol, TapStage
 
 KEY = "replica"
@@ -90,6 +92,25 @@ def read_manifest(root: Path) -> dict[str, Any] | None:
     return store.read_json(path) if path.is_file() else None
 
 
+def is_set(root: Path) -> bool:
+    """True if ``root`` is a replica set (it holds ``replicas.json``)."""
+    return (Path(root) / MANIFEST).is_file()
+
+
+def runs(root: Path) -> list[Path]:
+    """The replica run directories of a set that exist, by replica number.
+
+    A job array may not have run every replica yet (or ``--replica K`` ran only some):
+    only the ``replica=K`` subdirectories holding a run's parameters are listed.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        return []
+    found = [(k, p) for p in root.iterdir()
+             if p.is_dir() and (k := replica_of(p)) is not None and (p / PARAMS).is_file()]
+    return [p for _, p in sorted(found)]
+
+
 def check_jobs(jobs: int, np_ranks: int, force: bool, cores: int | None = None) -> None:
     """Refuse more LIGGGHTS ranks than cores (an oversubscribed core runs each rank slower)."""
     if jobs < 1:
@@ -116,8 +137,6 @@ class SetProgress:
         self._lock = threading.Lock()
         self.bar = None
         if self.enabled:
-            import sys
-
             from tqdm import tqdm
 
             self.bar = tqdm(total=self.total, unit="tap", dynamic_ncols=True, file=sys.stderr,

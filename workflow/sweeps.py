@@ -3,7 +3,8 @@
 A protocol with ``sweep = { "stages[1].taps" = [0, 20, 120] }`` runs into ``OUT/taps=0``,
 ``OUT/taps=20`` and ``OUT/taps=120``. ``taplab analyze OUT`` and ``taplab fit OUT`` take the
 parent and work on every member, so that the paper's figures over several phi_s (Figs. 1 and
-3) come from one command.
+3) come from one command. With ``--replicas N`` every member is a replica set
+(:func:`replica_sets`).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from taplab.workflow import replicas
 from taplab.workflow.layout import PARAMS
 
 
@@ -37,6 +39,20 @@ def members(root: Path) -> list[Path]:
     if is_run(root) or not root.is_dir():
         return []
     found = [p for p in root.iterdir() if p.is_dir() and is_run(p)]
+    return sorted(found, key=_order)
+
+
+def replica_sets(root: Path) -> list[Path]:
+    """The replica sets of a sweep run with ``--replicas``, ordered by their swept value.
+
+    ``taplab run P --replicas N`` of a protocol with a sweep makes ``OUT/KEY=VALUE/`` replica
+    sets (:mod:`taplab.workflow.replicas`), each holding ``replica=1`` ... ``replica=N``.
+    Empty if ``root`` is itself a run or a replica set.
+    """
+    root = Path(root)
+    if is_run(root) or replicas.is_set(root) or not root.is_dir():
+        return []
+    found = [p for p in root.iterdir() if p.is_dir() and replicas.is_set(p)]
     return sorted(found, key=_order)
 
 

@@ -141,6 +141,8 @@ def compaction(curves: Sequence[dict], path: Path) -> Path:
         if c.get("n_probe") is not None:
             ax.axvline(c["n_probe"], color=col, lw=0.6, ls=":")
         nf = np.asarray(c.get("n_fit", n), float)
+        if nf.size == 0:  # no finite phi to fit (a pile too small for a bulk box)
+            continue
         nn = np.logspace(np.log10(max(nf.min(), 1)), np.log10(max(nf.max(), 2)), 200)
         for name, style in (("knight", "-"), ("stretched", "--")):
             r = c.get("fits", {}).get(name)
@@ -258,7 +260,9 @@ def exponents_vs_phi(rows: Sequence[dict], path: Path) -> Path:
     ----------
     rows
         One dict per run: ``phi_s``, ``alpha``, ``beta`` and their ``*_ci95``, and the same with
-        the suffix ``_hertz`` (the Hertz-rescaled analysis); missing values are skipped.
+        the suffix ``_hertz`` (the Hertz-rescaled analysis); missing values are skipped. A row
+        of a replica set holds means and their ``*_sem`` instead (``phi_s_sem`` too): its
+        error bars are then ± one standard error over packs.
     """
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), sharex=True)
@@ -267,14 +271,16 @@ def exponents_vs_phi(rows: Sequence[dict], path: Path) -> Path:
         ax.axhspan(paper - band, paper + band, color="0.85",
                    label=f"experiment: {paper} $\\pm$ {band}")
         for suffix, fmt, name in (("", "o", "raw DEM"), ("_hertz", "s", "Hertz-rescaled")):
-            pts = [(r["phi_s"], r[key + suffix], r.get(f"{key}{suffix}_ci95")) for r in rows
+            pts = [(r["phi_s"], r[key + suffix], _interval(r, key + suffix),
+                    r.get("phi_s_sem") or 0.0) for r in rows
                    if r.get("phi_s") is not None and r.get(key + suffix) is not None]
             if not pts:
                 continue
             x = np.array([p[0] for p in pts])
             y = np.array([p[1] for p in pts])
             ci = np.array([p[2] if p[2] else (p[1], p[1]) for p in pts], float)
-            ax.errorbar(x, y, yerr=[y - ci[:, 0], ci[:, 1] - y], fmt=fmt, ms=5, capsize=3,
+            ax.errorbar(x, y, yerr=[y - ci[:, 0], ci[:, 1] - y],
+                        xerr=[p[3] for p in pts], fmt=fmt, ms=5, capsize=3,
                         mfc="none" if suffix else None, label=name)
         ax.set_xlabel(r"$\phi_s$ (bulk, when the gentle taps start)")
         ax.set_ylabel(fr"$\{key}$")
@@ -283,3 +289,11 @@ def exponents_vs_phi(rows: Sequence[dict], path: Path) -> Path:
     axes[1].set_title(r"aging: $\tau \propto t_w^\beta$", fontsize=9)
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _interval(row: dict, key: str) -> tuple[float, float] | None:
+    """The error bar of ``row[key]``: ± its pack-to-pack sem if given, else its ci95."""
+    sem = row.get(f"{key}_sem")
+    if sem is not None:
+        return (row[key] - sem, row[key] + sem)
+    return row.get(f"{key}_ci95")

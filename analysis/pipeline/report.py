@@ -21,8 +21,9 @@ from typing import Any
 from taplab.analysis import scenes as sc
 from taplab.analysis.figures.report import compaction_overview
 from taplab.analysis.pipeline import render as cr
+from taplab.analysis.pipeline.report_replicas import write_replica_report
 from taplab.analysis.pipeline.runview import RunView
-from taplab.workflow import store
+from taplab.workflow import replicas, store
 from taplab.workflow.errors import TaplabError
 from taplab.workflow.layout import H5, RunLayout
 from taplab.workflow.rundata import RunData
@@ -410,7 +411,8 @@ def write_report(root: str | os.PathLike[str], out: str | os.PathLike[str] | Non
     Parameters
     ----------
     root
-        Run directory.
+        Run directory, or a replica set
+        (:func:`~taplab.analysis.pipeline.report_replicas.write_replica_report`).
     out
         HTML file to write.
     scenes
@@ -419,6 +421,8 @@ def write_report(root: str | os.PathLike[str], out: str | os.PathLike[str] | Non
         Pixel size of those scenes.
     """
     root = Path(root)
+    if replicas.is_set(root):  # a replica set has its own page (report_replicas)
+        return write_replica_report(root, out)
     notes: list[str] = []
     with RunData(root) as run:
         if run.has_h5:

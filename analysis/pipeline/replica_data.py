@@ -1,0 +1,181 @@
+"""What a replica set's aggregate takes from each of its runs and each run's fit.
+
+From the run directory (through :class:`~taplab.workflow.rundata.RunData`): the yield
+fraction of every tap of the probing stage as ``taplab analyze`` wrote it into
+``summary.json`` (``sliding_fraction``, read, never recomputed here, so that the aggregate
+follows whatever definition the analysis uses), phi_s where the probing starts, and the
+compaction curve phi(n). From the run's ``fit.json`` (as :func:`~taplab.analysis.pipeline.fit.
+fit_run` returns it): alpha, beta and tau(t_w), raw and Hertz-rescaled, and the trap model's
+x = dsigma / (mu sigma0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from taplab.analysis.compaction import phi_column, phi_s
+from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, tau_at
+from taplab.workflow import replicas
+from taplab.workflow.errors import ConfigError, DataError
+from taplab.workflow.layout import RunLayout
+from taplab.workflow.rundata import RunData
+from taplab.workflow.rundir import holder
+
+#: Scalars of one replica averaged over the set: (key in fit.json, what it is).
+SCALARS: tuple[tuple[str, str], ...] = (
+    ("F_avg", "the replica's mean yield fraction over its gentle taps"),
+    ("phi_s", "packing fraction when the probing (gentle) stage starts"),
+    ("alpha", "stretching exponent of g(t_w, t), weighted mean over t_w"),
+    ("beta", "aging exponent, tau ~ t_w^beta"),
+    ("alpha_hertz", "alpha of the Hertz-rescaled displacements"),
+    ("beta_hertz", "beta of the Hertz-rescaled displacements"),
+    ("x", "trap model's dsigma / (mu sigma0), fitted to the DEM's F(t_w)"),
+)
+
+
+@dataclass
+class ReplicaRun:
+    """The numbers of one replica read from its run directory (not from its fit).
+
+    Attributes
+    ----------
+    replica
+        K of ``replica=K``.
+    root
+        The run directory.
+    stage
+        Its probing stage.
+    F_t_w, F
+        Waiting time (gentle taps before the tap) and yield fraction of every tap of the
+        probing stage with a yield fraction (taps not analysed are left out).
+    phi_s
+        Packing fraction where the probing starts (as ``fit.json``'s ``phi_s``).
+    phi_n, phi, column
+        The compaction curve: tap numbers from 1, the packing fraction after each (``column``
+        of the tap table: ``phi_bulk``, or ``phi_surface`` where the pile is too small for a
+        bulk box), NaN where not measured.
+    n_probe
+        Tap number of the first probing tap (``None`` if the stage has no tap).
+    """
+
+    replica: int
+    root: Path
+    stage: str | None
+    status: str | None
+    n_particles: int | None
+    F_t_w: np.ndarray
+    F: np.ndarray
+    phi_s: float | None
+    phi_n: np.ndarray
+    phi: np.ndarray
+    column: str | None
+    n_probe: float | None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def F_avg(self) -> float | None:
+        """Mean of F over the probing taps with a value (``None`` without any)."""
+        ok = np.isfinite(self.F)
+        return float(self.F[ok].mean()) if ok.any() else None
+
+
+def read_run(root: Path, stage: str | None = None) -> ReplicaRun:
+    """Read one replica's yield fractions, phi_s and compaction curve.
+
+    Parameters
+    ----------
+    root
+        The replica's run directory (``SET/replica=K``).
+    stage
+        The probing stage; default :meth:`~taplab.workflow.rundata.RunData.probing_stage`.
+
+    Raises
+    ------
+    ConfigError
+        While a taplab process works on the run (a replica still running is not averaged in
+        half-done).
+    InputError, DataError
+        Without ``run.h5`` (not run yet) or with an unreadable one.
+    """
+    root = Path(root)
+    pid = holder(RunLayout(root))
+    if pid is not None:
+        raise ConfigError(f"another taplab process (pid {pid}) works on {root}: the replica is "
+                          "left out until it has finished")
+    with RunData(root) as run:
+        if not run.has_h5:
+            raise DataError(f"{root}: no run.h5 (the replica has not run yet)")
+        taps = run.taps
+        stage = stage if stage is not None else run.probing_stage()
+        summary = run.summary
+        notes = list(run.notes)
+    rows = [t for t in summary.get("taps", []) if stage is not None and t.get("stage") == stage]
+    idx = np.asarray([t.get("index", np.nan) for t in rows], float)
+    F = np.asarray([np.nan if t.get("sliding_fraction") is None else t["sliding_fraction"]
+                    for t in rows], float)
+    first = float(idx.min()) if idx.size else None
+    keep = np.isfinite(F)
+    tw = idx - (first if first is not None else 0.0)
+    if rows and not keep.any():
+        notes.append(f"{root}: no yield fraction in summary.json: run `taplab analyze` first")
+    if summary.get("status") not in (None, "complete"):
+        notes.append(f"{root}: status {summary.get('status')!r}: its taps so far are averaged "
+                     "in (resume it with the same taplab run command)")
+    initial = summary.get("initial")
+    col = phi_column(taps)
+    phi = np.asarray(taps[col], float) if col else np.zeros(0)
+    if col == "phi_bulk" and not np.isfinite(phi).any() and "phi_surface" in taps:
+        # a pile too small for a bulk box: its curve is the surface one (phi_s stays as the
+        # fit reports it, from the bulk column)
+        col, phi = "phi_surface", np.asarray(taps["phi_surface"], float)
+    return ReplicaRun(
+        replica=replicas.replica_of(root) or 0, root=root, stage=stage,
+        status=summary.get("status"), n_particles=summary.get("n_particles"),
+        F_t_w=tw[keep], F=F[keep],
+        phi_s=phi_s(taps, stage, initial if isinstance(initial, dict) else {})
+        if stage is not None else None,
+        phi_n=np.arange(1, phi.size + 1, dtype=float), phi=phi, column=col,
+        n_probe=None if first is None else first, notes=notes)
+
+
+def fit_values(fit: dict[str, Any] | None) -> dict[str, Any]:
+    """The scalars and tau tables of one replica's ``fit.json`` (``None`` where absent).
+
+    Returns
+    -------
+    dict
+        ``alpha``, ``beta``, ``alpha_hertz``, ``beta_hertz``, ``x`` and the tau tables
+        ``tau`` and ``tau_hertz`` (``{"t_w": [...], "tau": [...]}``).
+    """
+    fit = fit or {}
+    hz = fit.get("hertz_rescaled") or {}
+    out: dict[str, Any] = {}
+    for suffix, block in (("", fit), ("_hertz", hz)):
+        for key in ("alpha", "beta"):
+            out[key + suffix] = (block.get(key) or {}).get("value")
+        out["tau" + suffix] = block.get("tau") or {}
+    out["x"] = (fit.get("trap_model") or {}).get("dsigma_over_sigma0")
+    return out
+
+
+def member_row(run: ReplicaRun | None, fit: dict[str, Any] | None, replica: int,
+               directory: str, seed: int | None, message: str | None) -> dict[str, Any]:
+    """One replica's row of the set's ``fit.json``: its own numbers, before averaging."""
+    v = fit_values(fit)
+    row: dict[str, Any] = {
+        "replica": replica, "dir": directory, "seed": seed,
+        "status": run.status if run else None, "stage": run.stage if run else None,
+        "n_particles": run.n_particles if run else None, "fitted": fit is not None,
+        "n_F": int(run.F.size) if run else 0, "F_avg": run.F_avg if run else None,
+        "phi_s": run.phi_s if run else None,
+    }
+    for key in ("alpha", "beta", "alpha_hertz", "beta_hertz", "x"):
+        row[key] = v[key]
+    for suffix in ("", "_hertz"):
+        row["tau_at_tw" + suffix] = {str(t): tau_at(v["tau" + suffix], t) for t in TW_COMPARE}
+    if message:
+        row["message"] = message
+    return row

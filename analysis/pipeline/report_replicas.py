@@ -1,0 +1,165 @@
+"""The HTML page of a replica set: its pack-to-pack numbers, its replicas, its figures.
+
+``taplab report SET`` on a replica set (a directory holding ``replicas.json``) writes
+``SET/report.html`` from what ``taplab fit SET`` wrote (``SET/fit.json``,
+:mod:`taplab.analysis.pipeline.fit_replicas`) and the figures under ``SET/figures``; like a
+run's page it is one self-contained file (figures embedded as base64) and shows only what
+the directory holds. Each replica's own page is ``taplab report SET/replica=K``; the set's
+page links to those that exist.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from taplab.analysis.pipeline.fit import FIT_JSON
+from taplab.analysis.pipeline.replica_data import SCALARS
+from taplab.workflow import replicas, store
+from taplab.workflow.layout import FIGURES
+
+REPORT_NAME = "report.html"
+
+_STYLE = """
+body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 70em; color: #222; }
+h1 { font-size: 1.5em; } h2 { border-bottom: 1px solid #ccc; margin-top: 2em; }
+table { border-collapse: collapse; font-size: .9em; margin: .5em 0 1em; }
+td, th { border: 1px solid #ddd; padding: .2em .6em; text-align: left; vertical-align: top; }
+.figs { display: flex; flex-wrap: wrap; gap: 1em; }
+figure { margin: 0; max-width: 32em; } figure img { width: 100%; border: 1px solid #eee; }
+figcaption { font-size: .85em; color: #555; } .note { color: #a40; }
+"""
+
+
+def _fmt(v: Any, digits: int = 4) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def _table(head: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(c))}</td>" for c in r) + "</tr>"
+                   for r in rows)
+    return f"<table><thead><tr>{th}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _figures(root: Path) -> str:
+    fig_dir = root / FIGURES
+    pngs = sorted(p for p in fig_dir.glob("*.png") if not p.name.startswith(".")) \
+        if fig_dir.is_dir() else []
+    # the set's own figures first (pack-to-pack bands), then any other drawn into it
+    pngs.sort(key=lambda p: (not p.name.startswith("replicas_"), p.name))
+    items = []
+    for p in pngs:
+        data = base64.b64encode(p.read_bytes()).decode("ascii")
+        cap = html.escape(p.stem.replace("_", " "))
+        items.append(f'<figure><img src="data:image/png;base64,{data}" alt="{cap}">'
+                     f"<figcaption>{cap} <code>{FIGURES}/{html.escape(p.name)}</code>"
+                     "</figcaption></figure>")
+    return f'<div class="figs">{"".join(items)}</div>' if items else ""
+
+
+def replica_sections(root: str | Path) -> list[tuple[str, str]]:
+    """The sections of a replica set's page: ``(heading, HTML)``, in page order.
+
+    Parameters
+    ----------
+    root
+        The replica set.
+
+    Returns
+    -------
+    list
+        The set (its seeds and the replicas' own pages), the pack-to-pack numbers (mean ± sem
+        over packs, with how many packs had a value), the yield fraction per gentle tap, the
+        replicas one by one, and the figures. Without ``SET/fit.json`` a note says to run
+        ``taplab fit SET``.
+    """
+    root = Path(root)
+    manifest = replicas.read_manifest(root) or {}
+    out: list[tuple[str, str]] = []
+    links = {p.name: f'<a href="{html.escape(p.name)}/{REPORT_NAME}">page</a>'
+             for p in replicas.runs(root) if (p / REPORT_NAME).is_file()}
+    rows = [(m.get("replica"), m.get("dir"), m.get("seed"), m.get("run_hash"),
+             "run" if (root / str(m.get("dir"))).is_dir() else "not run yet")
+            for m in manifest.get("members", [])]
+    text = (f"<p>{_fmt(manifest.get('replicas'))} independent packs of protocol "
+            f"<code>{html.escape(str(manifest.get('protocol')))}</code>, differing only in "
+            "their preparation seed (replica 1 keeps the protocol's own).</p>"
+            + _table(("replica", "directory", "seed", "run hash", ""), rows))
+    if links:
+        text += "<p>Pages of the replicas: " + ", ".join(
+            f"{html.escape(k)} ({v})" for k, v in sorted(links.items())) + "</p>"
+    out.append(("Replica set", text))
+    path = root / FIT_JSON
+    if not path.is_file():
+        out.append(("Pack-to-pack numbers", '<p class="note">no fit.json yet: run '
+                    f"<code>taplab analyze {html.escape(str(root))}</code> and "
+                    f"<code>taplab fit {html.escape(str(root))}</code></p>"))
+    else:
+        try:
+            fit = store.read_json(path)
+        except ValueError as exc:
+            out.append(("Pack-to-pack numbers", f'<p class="note">{html.escape(str(path))} '
+                        f"could not be read: {html.escape(str(exc))}</p>"))
+        else:
+            out.extend(_fit_sections(fit))
+    figs = _figures(root)
+    if figs:
+        out.append(("Figures (each pack thin, mean ± sem over packs shaded)", figs))
+    return out
+
+
+def _fit_sections(fit: dict[str, Any]) -> list[tuple[str, str]]:
+    n = fit.get("replicas")
+    miss = fit.get("missing", {})
+    rows = [(name, what, fit.get(f"{name}_mean"), fit.get(f"{name}_sem"),
+             fit.get(f"{name}_n"), miss.get(name, 0)) for name, what in SCALARS]
+    for suffix, what in (("", "tau [taps]"), ("_hertz", "tau, Hertz-rescaled [taps]")):
+        for t, mean in (fit.get(f"tau_at_tw{suffix}_mean") or {}).items():
+            rows.append((f"tau_at_tw{suffix}[{t}]", f"{what} at t_w = {t}", mean,
+                         fit[f"tau_at_tw{suffix}_sem"][t], fit[f"tau_at_tw{suffix}_n"][t],
+                         miss.get(f"tau_at_tw{suffix}[{t}]", 0)))
+    numbers = (f"<p>Over {_fmt(n)} packs: mean and pack-to-pack standard error "
+               "(std(ddof=1)/sqrt(n) over the n packs with a value; a pack without one is "
+               f"left out and counted). Probing stage <code>{html.escape(str(fit.get('stage')))}"
+               "</code>.</p>"
+               + _table(("quantity", "what", "mean", "sem", "n packs", "packs without"), rows))
+    if fit.get("not_fitted"):
+        numbers += "".join(f'<p class="note">replica={m["replica"]} not fitted: '
+                           f'{html.escape(str(m["message"]))}</p>' for m in fit["not_fitted"])
+    F = _table(("t_w", "F mean", "F sem", "n packs"),
+               list(zip(fit.get("F_t_w", []), fit.get("F_mean", []), fit.get("F_sem", []),
+                        fit.get("F_n", []), strict=False)))
+    keys = ("replica", "seed", "status", "n_particles", "n_F", "F_avg", "phi_s", "alpha",
+            "beta", "alpha_hertz", "beta_hertz", "x", "fitted")
+    members = _table(keys, [[m.get(k) for k in keys] for m in fit.get("members", [])])
+    return [("Pack-to-pack numbers", numbers),
+            ("Yield fraction per gentle tap (summary.json sliding_fraction)", F),
+            ("Replicas one by one", members)]
+
+
+def write_replica_report(root: str | Path, out: str | Path | None = None) -> Path:
+    """Write the page of replica set ``root``; returns its path (default ``SET/report.html``)."""
+    root = Path(root)
+    body = "".join(f"<h2>{html.escape(h)}</h2>\n{frag}\n" for h, frag in replica_sections(root))
+    when = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    page = (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+            f"<title>taplab replica set {html.escape(root.name)}</title>"
+            f"<style>{_STYLE}</style></head><body>\n"
+            f"<h1>taplab replica set <code>{html.escape(root.name)}</code></h1>\n"
+            f"<p>Report written {when} from <code>{html.escape(str(root))}</code>. Everything "
+            "on this page is read from the set's directory; every figure is embedded.</p>\n"
+            f"{body}</body></html>\n")
+    target = Path(out) if out is not None else root / REPORT_NAME
+    store.write_text_atomic(target, page)
+    return target
