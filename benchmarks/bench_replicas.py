@@ -1,6 +1,6 @@
 """Replicas or MPI? Two packs side by side against two in a row and against one on two ranks.
 
-Run:  .venv/bin/python benchmarks/bench_replicas.py [--window 6] [--taps 2] [--rounds 2] [--work DIR]
+Run:  .venv/bin/python benchmarks/bench_replicas.py [--window 6] [--taps 2] [--rounds 2]
 
 One small protocol (a ``--window`` x ``--window`` x ``--window`` bead-diameter pile, the
 default scene otherwise, ``--taps`` gentle taps with every state kept, one LIGGGHTS process
@@ -21,6 +21,8 @@ tap's ``steps`` in summary.json) per second per core, two ways:
   wall       particle-steps / (wall time of the taplab command x cores it occupies)
   liggghts   particle-steps / (sum over LIGGGHTS processes of their segments' ``liggghts_s``
              x ranks per process): LIGGGHTS alone, without Python start-up and ingest
+  total      particle-steps / wall time: what the whole command delivers (on a loaded
+             machine a process does not get a whole core, and this is what one waits for)
 
 The load average is recorded before and after every run. Writes benchmarks/out/replicas.json.
 """
@@ -117,6 +119,31 @@ def measure(out: Path) -> dict:
             "liggghts_processes": procs}
 
 
+def summarise(rows: list[dict]) -> dict:
+    """Best of the rounds per configuration, their ratios, and the load seen.
+
+    ``total`` is the particle-steps per second of the whole command (all its cores): on a
+    loaded machine a process does not get a whole core, so "per core" divides by cores
+    occupied, not cores obtained, and the total is what a user waits for.
+    """
+    best = {}
+    for name, cfg in CONFIGS.items():
+        mine = [r for r in rows if r["config"] == name]
+        if not mine:
+            continue
+        best[name] = {"label": cfg["label"],
+                      "wall_per_core": max(r["wall_per_core"] for r in mine),
+                      "liggghts_per_core": max(r["liggghts_per_core"] for r in mine),
+                      "total": max(r["particle_steps"] / r["wall_s"] for r in mine),
+                      "wall_s": min(r["wall_s"] for r in mine)}
+    ratios = {f"{a}/{b}": {k: best[a][k] / best[b][k]
+                           for k in ("wall_per_core", "liggghts_per_core", "total")}
+              for a, b in (("A", "B"), ("A", "C"), ("B", "C")) if a in best and b in best}
+    loads = [x for r in rows for x in (r["load_before"][0], r["load_after"][0])]
+    return {"load_average_1min": {"min": min(loads), "max": max(loads)}, "best": best,
+            "ratios": ratios}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--window", type=float, default=6.0, help="pile size [bead diameters]")
@@ -124,7 +151,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rounds", type=int, default=2, help="interleaved rounds (best kept)")
     ap.add_argument("--work", type=Path, default=None, help="run directories (default: temp)")
     ap.add_argument("--out", type=Path, default=OUT / "replicas.json")
+    ap.add_argument("--resummarise", action="store_true",
+                    help="recompute the summary of the rows already in --out; run nothing")
     args = ap.parse_args(argv)
+    if args.resummarise:
+        doc = json.loads(args.out.read_text())
+        doc.update(summarise(doc["rows"]))
+        args.out.write_text(json.dumps(doc, indent=2) + "\n")
+        print(json.dumps({k: doc[k] for k in ("best", "ratios", "load_average_1min")},
+                         indent=1))
+        return 0
     work = args.work or Path(tempfile.mkdtemp(prefix="taplab-replicas-"))
     work.mkdir(parents=True, exist_ok=True)
     proto = work / "bench-replicas.toml"
@@ -160,29 +196,16 @@ def main(argv: list[str] | None = None) -> int:
                   f"{row['wall_per_core']:.3g} /s/core (wall), "
                   f"{row['liggghts_per_core']:.3g} /s/core (LIGGGHTS); load "
                   f"{load0[0]:.2f} -> {load1[0]:.2f}", flush=True)
-    best = {}
-    for name, cfg in CONFIGS.items():
-        mine = [r for r in rows if r["config"] == name]
-        best[name] = {"label": cfg["label"],
-                      "wall_per_core": max(r["wall_per_core"] for r in mine),
-                      "liggghts_per_core": max(r["liggghts_per_core"] for r in mine),
-                      "wall_s": min(r["wall_s"] for r in mine)}
-    ratios = {f"{a}/{b}": {k: best[a][k] / best[b][k] for k in ("wall_per_core",
-                                                                 "liggghts_per_core")}
-              for a, b in (("A", "B"), ("A", "C"), ("B", "C"))}
-    loads = [x for r in rows for x in (r["load_before"][0], r["load_after"][0])]
     doc = {"command": "python benchmarks/bench_replicas.py " + " ".join(
                f"--{k} {v}" for k, v in (("window", args.window), ("taps", args.taps),
                                           ("rounds", args.rounds))),
            "machine": {"cores": os.cpu_count(), "processor": platform.processor() or
                        platform.machine(), "python": platform.python_version()},
-           "load_average_1min": {"min": min(loads), "max": max(loads)},
            "window_d": args.window, "gentle_taps": args.taps, "rounds": args.rounds,
-           "best": best, "ratios": ratios, "rows": rows}
+           **summarise(rows), "rows": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n")
-    print(json.dumps({"best": best, "ratios": ratios,
-                      "load_average_1min": doc["load_average_1min"]}, indent=1))
+    print(json.dumps({k: doc[k] for k in ("best", "ratios", "load_average_1min")}, indent=1))
     print(f"wrote {args.out}")
     return 0
 

@@ -52,6 +52,10 @@ def _band(ax, x, spread: CurveSpread, label: str, color: str = "k", positive: bo
                         label="± sem over packs", zorder=2)
 
 
+def _mean_label(n: int) -> str:
+    return f"mean of {n} pack{'' if n == 1 else 's'}"
+
+
 def _packs(ax, curves: Sequence[tuple[str, np.ndarray, np.ndarray]], positive: bool = False):
     for label, x, y in curves:
         x, y = np.asarray(x, float), np.asarray(y, float)
@@ -74,7 +78,7 @@ def yield_fraction(packs: Sequence[tuple[str, np.ndarray, np.ndarray]], spread: 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 4))
     _packs(ax, [(lbl, tw + 1, F) for lbl, tw, F in packs], positive=True)
-    _band(ax, spread.x + 1, spread, f"mean of {len(packs)} packs", positive=True)
+    _band(ax, spread.x + 1, spread, _mean_label(len(packs)), positive=True)
     if not np.isfinite(spread.mean).any():
         ax.text(0.5, 0.5, "no yield fraction: run `taplab analyze` first", ha="center",
                 va="center", transform=ax.transAxes)
@@ -105,7 +109,7 @@ def tau_vs_tw(panels: Sequence[tuple[str, Sequence[tuple[str, np.ndarray, np.nda
                     if np.any(np.asarray(tw, float) > 0)], positive=True)
         pos = spread.x > 0
         sub = CurveSpread(spread.x[pos], spread.mean[pos], spread.sem[pos], spread.n[pos])
-        _band(ax, sub.x, sub, f"mean of {len(packs)} packs", positive=True)
+        _band(ax, sub.x, sub, _mean_label(len(packs)), positive=True)
         if np.isfinite(sub.mean).any() and (sub.mean > 0).any():
             ok = np.isfinite(sub.mean) & (sub.mean > 0)
             x0, y0 = np.exp(np.mean(np.log(sub.x[ok]))), np.exp(np.mean(np.log(sub.mean[ok])))
@@ -143,7 +147,7 @@ def compaction(packs: Sequence[tuple[str, np.ndarray, np.ndarray]], spread: Curv
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 4))
     _packs(ax, packs)
-    _band(ax, spread.x, spread, f"mean of {len(packs)} packs")
+    _band(ax, spread.x, spread, _mean_label(len(packs)))
     if n_probe is not None:
         ax.axvline(n_probe, color="0.5", lw=0.8, ls=":")
     if spread.x.size and spread.x.min() > 0:
