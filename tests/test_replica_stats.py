@@ -239,3 +239,18 @@ def test_fit_of_a_sweep_of_replica_sets_uses_their_means(tmp_path, capsys):
             assert r[key] == own[f"{name}_mean"] and r[f"{key}_sem"] == own[f"{name}_sem"]
         assert r["tau_at_tw"] == own["tau_at_tw_mean"]
     assert {"figures/fit_exponents.png", "figures/fit_compaction.png"} <= set(out["figures"])
+
+
+def test_analyze_of_a_sweep_of_replica_sets_tries_every_replica(tmp_path, capsys):
+    for member in ("taps=0", "taps=5"):
+        (tmp_path / member).mkdir()
+        (tmp_path / member / "replicas.json").write_text(json.dumps({"replicas": 2}))
+        for k in (1, 2):
+            run = tmp_path / member / f"replica={k}"
+            run.mkdir()
+            (run / "params.json").write_text("{}")  # a replica that never ran
+    assert main(["analyze", str(tmp_path), "--no-figures"]) == 2
+    out = capsys.readouterr().out
+    assert out.count("not analysed") == 4 and out.count("sem over 0 of 2 packs") == 2
+    assert main(["analyze", str(tmp_path / "taps=5"), "--no-figures"]) == 2
+    assert "taps=5/replica=2" in capsys.readouterr().out
