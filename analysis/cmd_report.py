@@ -1,7 +1,7 @@
 """``taplab report RUN``: one self-contained HTML page of a run, a sweep or a replica set.
 
-The work is :func:`taplab.analysis.pipeline.report.write_report`; this module parses the
-options and prints.
+The work is :func:`taplab.analysis.pipeline.report.write_report` (of a replica set:
+:mod:`taplab.analysis.pipeline.report_replicas`); this module parses the options and prints.
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ def register(subparsers: Any) -> None:
             "links to a page per member, written too."),
     )
     p.add_argument("run", type=Path, metavar="RUN",
-                   help="run directory, or a directory of member runs (KEY=VALUE)")
+                   help="run directory, a sweep (KEY=VALUE member runs) or a replica set "
+                   "(taplab run --replicas N: its pack-to-pack numbers, from SET/fit.json)")
     p.add_argument("--out", type=Path, default=None,
                    help="HTML file to write (default: RUN/report.html)")
     p.add_argument("--no-scenes", action="store_true",

@@ -25,6 +25,7 @@ from typing import Any
 
 from taplab.workflow import store
 from taplab.workflow.errors import InputError
+from taplab.workflow.layout import PARAMS
 from taplab.workflow.protocol import Prepare, Protocol, TapStage
 
 KEY = "replica"
@@ -89,6 +90,25 @@ def read_manifest(root: Path) -> dict[str, Any] | None:
     """The manifest of a replica set, or None if ``root`` is not one."""
     path = Path(root) / MANIFEST
     return store.read_json(path) if path.is_file() else None
+
+
+def is_set(root: Path) -> bool:
+    """True if ``root`` is a replica set (it holds ``replicas.json``)."""
+    return (Path(root) / MANIFEST).is_file()
+
+
+def runs(root: Path) -> list[Path]:
+    """The replica run directories of a set that exist, by replica number.
+
+    A job array may not have run every replica yet (or ``--replica K`` ran only some):
+    only the ``replica=K`` subdirectories holding a run's parameters are listed.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        return []
+    found = [(k, p) for p in root.iterdir()
+             if p.is_dir() and (k := replica_of(p)) is not None and (p / PARAMS).is_file()]
+    return [p for _, p in sorted(found)]
 
 
 def check_jobs(jobs: int, np_ranks: int, force: bool, cores: int | None = None) -> None:

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import quote
 
+from taplab.analysis.pipeline import report_replicas
 from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, member_row
 from taplab.analysis.pipeline.report_data import ReportData, collect
 from taplab.analysis.pipeline.report_figures import find_figures
@@ -43,7 +44,7 @@ SWEEP = "sweep"
 
 
 def replica_sections(root: Path) -> list[Section]:
-    """Sections the page of a set of replicas adds after its headline (none yet).
+    """Sections the page of a set of replicas adds after its headline.
 
     The hook for the replicas' own view. The aggregation of their fits writes ``fit.json``
     with ``K_mean`` / ``K_sem`` keys, which the headline already shows as mean ± sem; what
@@ -57,7 +58,8 @@ def replica_sections(root: Path) -> list[Section]:
     root
         The directory of the replica set (members ``replica=K``).
     """
-    return []
+    return [Section(heading, anchor(heading), html=frag)
+            for heading, frag in report_replicas.replica_sections(root)]
 
 
 def set_kind(root: Path, members: Sequence[Path]) -> str:
