@@ -6,9 +6,19 @@ lateral bins about one bead wide, of the highest bead top in each bin; on a pile
 tall this reads low by about r / h compared with the bulk, as a camera would.
 
 ``phi_bulk`` is the solid volume fraction inside a box kept ``margin`` bead diameters away from
-the walls, the floor and the top envelope, measured by counting which points of a regular grid
-fall inside a bead (a KD-tree query; the grid error is far below the sampling noise of a few
-hundred beads).
+the walls, the floor and the top envelope (:func:`bulk_box`), measured by counting which of a
+set of sample points fall inside a bead (a KD-tree query). The points are *jittered*: one
+uniformly random point in each cell of a regular grid (stratified sampling), drawn from a
+fixed seed so that a state always gives the same number. The estimate is unbiased for any
+arrangement of the beads; a regular grid (cell centres) is not: on a lattice commensurate with
+it every bead meets the grid at the same offset, and the count of grid points inside one bead
+(the Gauss sphere problem) is then off the same way for every bead. A simple cubic lattice of
+spacing d sampled at 8 points per diameter read 0.547 (and 0.516-0.555 at other offsets)
+instead of pi/6 = 0.5236. Jittered sampling's error is random and independent from cell to
+cell: at the default 8 points per diameter its standard deviation is at most ~0.013 / sqrt(N),
+N the number of beads in the box (measured over seeds on random packs and lattices, against
+their exact solid fraction: 1.8e-3 with 27 beads in the box, 8e-4 with 150, 4e-4 with 640),
+below the pack-to-pack scatter of a few hundred beads (~0.003).
 """
 
 from __future__ import annotations
@@ -67,47 +77,77 @@ def phi_surface(position: np.ndarray, radius: np.ndarray, window: Window) -> flo
     return vol / (window.lx * window.ly * h)
 
 
-def phi_bulk(position: np.ndarray, radius: np.ndarray, window: Window, margin: float = 2.0,
-             points_per_diameter: int = 8) -> float:
-    """Solid fraction in a box ``margin`` mean diameters away from walls, floor and surface.
+def bulk_box(position: np.ndarray, radius: np.ndarray, window: Window, margin: float = 2.0
+             ) -> np.ndarray | None:
+    """The (3, 2) bounds [m] of the box whose solid fraction :func:`phi_bulk` measures.
 
-    Returns NaN when the pile is too small to hold such a box.
+    ``margin`` mean diameters from the floor, from the top envelope (:func:`surface_height`)
+    and from each walled side; a periodic direction spans the whole window. ``None`` when the
+    pile is too small to hold such a box.
     """
-    from scipy.spatial import cKDTree
-
     position = np.asarray(position, float)
     radius = np.asarray(radius, float)
-    d = 2.0 * float(radius.mean())
+    m = margin * 2.0 * float(radius.mean())
     h = surface_height(position, radius, window)
-    m = margin * d
     x0, x1 = (0.0, window.lx) if window.periodic_x else (m, window.lx - m)
     y0, y1 = (0.0, window.ly) if window.periodic_y else (m, window.ly - m)
     z0, z1 = window.floor + m, window.floor + h - m
     if x1 <= x0 or y1 <= y0 or z1 <= z0:
+        return None
+    return np.array([[x0, x1], [y0, y1], [z0, z1]])
+
+
+#: Seed of the jittered sample points of :func:`phi_bulk` (fixed: one state, one number).
+SAMPLE_SEED = 20040123
+
+
+def phi_bulk(position: np.ndarray, radius: np.ndarray, window: Window, margin: float = 2.0,
+             points_per_diameter: int = 8, seed: int = SAMPLE_SEED) -> float:
+    """Solid fraction in a box ``margin`` mean diameters away from walls, floor and surface.
+
+    One uniformly random point per cell of a grid of ``points_per_diameter`` cells per mean
+    diameter (jittered sampling, module docstring): unbiased for any arrangement of the beads,
+    with a standard deviation of at most ~0.013 / sqrt(N) for N beads in the box at 8 points per
+    diameter. Returns NaN when the pile is too small to hold such a box.
+    """
+    position = np.asarray(position, float)
+    radius = np.asarray(radius, float)
+    d = 2.0 * float(radius.mean())
+    bounds = bulk_box(position, radius, window, margin)
+    if bounds is None:
         return math.nan
-    step = d / points_per_diameter
-
-    def axis(a: float, b: float) -> np.ndarray:
-        n = max(1, round((b - a) / step))
-        return a + (np.arange(n) + 0.5) * (b - a) / n
-
-    gx, gy, gz = np.meshgrid(axis(x0, x1), axis(y0, y1), axis(z0, z1), indexing="ij")
-    pts = np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1)
-    # Periodic along x only: the tree wants every axis periodic, so the others get a box far
-    # larger than the data (no wrap can occur there).
-    big = 1e3 * max(window.lx, window.ly, h + window.floor, 1.0)
-    shift = np.array([0.0, big / 2, big / 2])
-    box = [window.lx if window.periodic_x else big, window.ly if window.periodic_y else big, big]
-    cen = position + shift
-    if window.periodic_x:
-        cen[:, 0] = np.mod(cen[:, 0], window.lx)
-    if window.periodic_y:
-        cen[:, 1] = np.mod(cen[:, 1], window.ly)
-    tree = cKDTree(cen, boxsize=box)
-    r_max = float(radius.max())
-    # A grid point can lie inside at most a few overlapping beads; 8 neighbours is ample.
-    dist, idx = tree.query(pts + shift, k=min(8, len(cen)), distance_upper_bound=r_max)
-    dist, idx = np.atleast_2d(dist.T).T, np.atleast_2d(idx.T).T
-    r_pad = np.append(radius, 0.0)
-    inside = np.any(dist < r_pad[idx], axis=1)
+    lo, hi = bounds[:, 0], bounds[:, 1]
+    counts = np.array([max(1, round((b - a) / (d / points_per_diameter))) for a, b in bounds])
+    size = (hi - lo) / counts
+    rng = np.random.default_rng(seed)
+    # the sample point of every cell, as an (nx, ny, nz, 3) array
+    pts = lo + (np.stack(np.meshgrid(*(np.arange(n) for n in counts), indexing="ij"), axis=-1)
+                + rng.random((*counts, 3))) * size
+    periodic = np.array([window.periodic_x, window.periodic_y, False])
+    period = np.array([window.lx, window.ly, np.inf])
+    cen = position.copy()
+    cen[:, periodic] = lo[periodic] + np.mod(cen[:, periodic] - lo[periodic], period[periodic])
+    near = np.all((cen > lo - radius[:, None]) | periodic, axis=1) & \
+        np.all((cen < hi + radius[:, None]) | periodic, axis=1)
+    cen, rad = cen[near], radius[near]
+    inside = np.zeros(int(np.prod(counts)), bool)
+    pts = pts.reshape(-1, 3)
+    reach = np.ceil(float(radius.max()) / size).astype(int) + 1
+    offsets = np.stack(np.meshgrid(*(np.arange(-k, k + 1) for k in reach), indexing="ij"),
+                       axis=-1).reshape(-1, 3)
+    # only the cells some point of which can lie within r_max of the bead's own cell
+    gap = np.maximum(np.abs(offsets) - 1, 0) * size
+    offsets = offsets[np.einsum("mk,mk->m", gap, gap) < float(radius.max()) ** 2]
+    stride = np.array([counts[1] * counts[2], counts[2], 1])
+    for c0 in range(0, len(cen), 64):
+        c, r = cen[c0:c0 + 64], rad[c0:c0 + 64]
+        idx = np.floor((c - lo) / size).astype(int)[:, None, :] + offsets[None]
+        idx[..., periodic] %= counts[periodic]
+        ok = np.all((idx >= 0) & (idx < counts), axis=-1)
+        flat = np.where(ok, idx @ stride, 0)
+        sep = pts[flat] - c[:, None, :]
+        for axis in np.flatnonzero(periodic):  # minimum image across the periodic seam
+            sep[..., axis] -= period[axis] * np.round(sep[..., axis] / period[axis])
+        hit = ok & (np.einsum("bmk,bmk->bm", sep, sep) < (r * r)[:, None])
+        inside[flat[hit]] = True
     return float(inside.mean())
