@@ -232,11 +232,21 @@ def fit_paper_model(c: DEMContacts, clock: str = TAPS, fit_time_scale: bool = Fa
     return _score("paper_fit", c, F_model, n_par, params)
 
 
-def first_tap_check(c: DEMContacts, x: float) -> dict:
-    """The paper's exact first-tap yield ``x ln(1 + 1/x)`` against the DEM's first tap."""
-    F0 = x * np.log1p(1 / x)
+def first_tap_check(c: DEMContacts, x: float, clock: str = TAPS) -> dict:
+    """The model's yield at the DEM's earliest measured tap against the DEM's.
+
+    When that is the stage's first tap (``t_w = 0``) the model's side is the paper's exact
+    first-tap yield ``x ln(1 + 1/x)``. A log schedule may keep no state before the first tap:
+    the earliest measured tap is then a later one, and the model is solved there (comparing
+    it with the first-tap formula would set a tap of an aged pack against a fresh one).
+    """
     i = int(np.argmin(c.tw))
-    return {"F_first_model": float(F0), "F_first_dem": float(c.F[i]),
+    tw0 = float(c.tw[i])
+    if tw0 == 0:
+        F0 = x * np.log1p(1 / x)
+    else:
+        F0 = float(_paper_F(x, _solver_times(np.array([tw0]), clock), clock)[0])
+    return {"t_w": tw0, "F_first_model": float(F0), "F_first_dem": float(c.F[i]),
             "F_first_dem_err": float(c.F_err[i])}
 
 

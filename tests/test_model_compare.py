@@ -7,9 +7,8 @@ import pytest
 from scipy import special
 from taplab.analysis import model_compare as mc
 from taplab.analysis import model_runs as mr
+from taplab.analysis.trap import model as trap_model
 from taplab.workflow.errors import InputError
-
-trap_model = pytest.importorskip("taplab.analysis.trap.model")
 
 
 def _paper_F(x, tw):
@@ -119,3 +118,57 @@ def test_model_exponents_show_full_aging_at_the_papers_dsigma():
     r = mr.model_exponents(0.05, tws=(10, 100, 1000, 10000), n_lags=25)
     assert 0.95 < r["beta"] < 1.15
     assert 0 < r["alpha_mean"] < 1  # a broad trap spectrum: stretched, not simple, decay
+
+
+@pytest.mark.parametrize("tw0", [0, 3])
+def test_first_tap_check_compares_the_same_tap_on_both_sides(tw0):
+    """The DEM's earliest measured tap against the model's yield at that same tap: the
+    closed form x ln(1 + 1/x) when it is the stage's first tap, the solved model when the
+    schedule kept no state before the first tap(s). With F from the model itself both sides
+    agree to the solver's accuracy (1e-6); comparing an aged tap (t_w = 3, F = 0.38 at
+    x = 0.3) with the first-tap formula (0.44) would be off by 15 %."""
+    x = 0.3
+    tw = np.arange(tw0, tw0 + 20.0)
+    c = mc.DEMContacts(tw=tw, F=_paper_F(x, tw), n_contacts=np.full(tw.size, 5000.0))
+    r = mr.first_tap_check(c, x)
+    assert r["t_w"] == tw0
+    assert r["F_first_model"] == pytest.approx(r["F_first_dem"], rel=1e-6)
+    if tw0 == 0:
+        assert r["F_first_model"] == pytest.approx(x * np.log1p(1 / x), rel=1e-12)
+    else:
+        assert abs(r["F_first_model"] / (x * np.log1p(1 / x)) - 1) > 0.1
+
+
+def _model_counts(x, tw, edges, n):
+    """Expected counts of n normal forces of the paper's model at t_w in the given bins
+    (composite midpoint rule, 16 points a bin: independent of force_distributions' 6-point
+    Gauss, and open, as the density is not defined at sigma_n = 0)."""
+    sol = trap_model.TrapModel(x, 1.0, 1.0).solve(np.array([float(tw)]), clock="taps")
+    k = 16
+    width = np.diff(edges)
+    mids = edges[:-1, None] + (np.arange(k) + 0.5)[None, :] / k * width[:, None]
+    mass = sol.normal_distribution(mids.ravel(), float(tw)).reshape(mids.shape).mean(1) * width
+    return n * mass / mass.sum()
+
+
+def test_force_distributions_scores_the_models_own_histograms_and_their_t_w():
+    """Histograms that are the model's own at each t_w (expected counts of 20000 forces, no
+    noise): chi-square/dof < 0.01 (the two quadratures differ by ~1e-3 of a bin's mass, i.e.
+    ~1e-3 chi2 per bin) and the same mean force on both sides (to 1e-3 sigma0). The same histograms under the wrong t_w labels (the aged one
+    called fresh) are rejected: at x = 0.3 the model depletes weak contacts by t_w = 40."""
+    x, n = 0.3, 20000
+    edges = np.linspace(0.0, 6.0, 31)
+    tws = [0, 40]
+    counts = np.array([_model_counts(x, t, edges, n) for t in tws])
+    base = dict(tw=np.arange(5.0), F=np.full(5, 0.2), n_contacts=np.full(5, 1e4),
+                sigma0=1.0, mu=1.0, force_edges=edges)
+    out = mr.force_distributions(mc.DEMContacts(force_tw=np.array(tws, float),
+                                                force_counts=counts, **base), x)
+    assert out["t_w"] == tws
+    for chi2, dof in zip(out["chi2"], out["dof"], strict=True):
+        assert chi2 / dof < 0.01
+    assert np.allclose(out["mean_model"], out["mean_dem"], atol=1e-3)
+    assert out["mean_dem"][1] > out["mean_dem"][0] + 0.05  # the aging shift is there
+    swapped = mr.force_distributions(mc.DEMContacts(force_tw=np.array(tws[::-1], float),
+                                                    force_counts=counts, **base), x)
+    assert min(c2 / d for c2, d in zip(swapped["chi2"], swapped["dof"], strict=True)) > 5

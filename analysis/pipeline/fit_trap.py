@@ -99,7 +99,8 @@ def compare(contacts: DEMContacts | None, out: dict, clock: str,
     if "paper_fit" in trap and "dsigma_over_sigma0" in trap["paper_fit"]:
         trap["dsigma_over_sigma0"] = trap["paper_fit"]["dsigma_over_sigma0"]
         trap["dsigma_over_sigma0_ci95"] = trap["paper_fit"]["dsigma_over_sigma0_ci95"]
-        trap["first_tap"] = model_runs.first_tap_check(contacts, trap["dsigma_over_sigma0"])
+        trap["first_tap"] = model_runs.first_tap_check(contacts, trap["dsigma_over_sigma0"],
+                                                         clock)
         try:
             trap["model_exponents"] = model_runs.model_exponents(trap["dsigma_over_sigma0"],
                                                                  clock=clock)
