@@ -3,7 +3,8 @@
 :func:`build` writes ``params.json``, ``summary.json`` and ``run.h5`` in the layout of
 :mod:`taplab.workflow.layout`: ``n_pre`` strong taps whose ``phi_bulk`` follows Knight's law
 with known parameters, then ``n_gentle`` gentle taps, and kept rest states (particles and pair
-contacts) after the gentle taps of ``kept_tw``. Three independent parts of the pack carry the three answers:
+contacts) after the gentle taps of ``kept_tw``. Three independent parts of the pack carry the
+three answers:
 
 * **Contacts, F(t_w).** Pair contacts join beads outside the DWS probe slab, which never move.
   At each gentle tap, ``round(n_contacts F(t_w))`` contacts yield, ``F`` the trap model's at a

@@ -154,7 +154,8 @@ def _model_counts(x, tw, edges, n):
 def test_force_distributions_scores_the_models_own_histograms_and_their_t_w():
     """Histograms that are the model's own at each t_w (expected counts of 20000 forces, no
     noise): chi-square/dof < 0.01 (the two quadratures differ by ~1e-3 of a bin's mass, i.e.
-    ~1e-3 chi2 per bin) and the same mean force on both sides (to 1e-3 sigma0). The same histograms under the wrong t_w labels (the aged one
+    ~1e-3 chi2 per bin) and the same mean force on both sides (to 1e-3 sigma0). The same
+    histograms under the wrong t_w labels (the aged one
     called fresh) are rejected: at x = 0.3 the model depletes weak contacts by t_w = 40."""
     x, n = 0.3, 20000
     edges = np.linspace(0.0, 6.0, 31)
