@@ -151,23 +151,41 @@ def _aging_member(root, n_pre, c, seed):
 
 
 def test_cli_fit_writes_fit_json_and_figures(tmp_path):
+    """``taplab fit`` through the command line: the numbers it writes, not only their keys.
+
+    The gentle taps' yield fractions are the trap model's own at x = 0.5, counted on 5000
+    contacts a tap: the fit gives x back to the solver's accuracy (1e-6; 1e-3 is the
+    tolerance), with the first tap's closed form on the model's side.
+    """
     import json
 
+    from taplab.analysis.trap.model import TrapModel
     from taplab.workflow.cli import main
 
     run = _aging_member(tmp_path / "run", n_pre=5, c=(8e-9) ** 2, seed=2)
+    x = 0.5
     with h5py.File(run / "run.h5", "a") as h5:
         n = len(h5["taps/index"])
-        h5["taps/sliding_fraction"] = 0.05 / (1 + np.arange(n))
+        gentle = np.asarray(h5["taps/stage"][()]).astype(str) == "gentle"
+        F = np.full(n, np.nan)
+        F[gentle] = TrapModel(x, 1.0, 1.0).solve(np.arange(gentle.sum(), dtype=float),
+                                                   clock="taps").F
+        h5["taps/sliding_fraction"] = F
+        h5["taps/n_contacts"] = np.full(n, 5000.0)
     assert main(["fit", str(run)]) == 0
     out = json.loads((run / "fit.json").read_text())
-    for key in ("alpha", "beta", "tau", "trap_model", "compaction"):
-        assert key in out
     # tau ~ t_w exactly (see the logarithmic-aging test); 4 t_w > 0 with a decaying g over
     # 1.2 decades and ~370 probe beads leave ~0.1 of scatter on beta.
     assert out["beta"]["value"] == pytest.approx(1.0, abs=0.2)
-    assert len(out["beta"]["ci95"]) == 2
-    assert "dsigma_over_sigma0" in out["trap_model"]
+    assert out["beta"]["ci95"][0] < out["beta"]["value"] < out["beta"]["ci95"][1]
+    trap = out["trap_model"]
+    assert trap["dsigma_over_sigma0"] == pytest.approx(x, rel=1e-3)
+    assert trap["first_tap"]["F_first_dem"] == pytest.approx(x * np.log1p(1 / x), rel=1e-6)
+    assert trap["paper_fit"]["reduced_chi2"] < 1e-3  # the model's own F: no misfit
+    # phi_bulk = 0.60 + 0.01 ln(1 + n) (see _write_run) at the last strong tap
+    assert out["phi_s"] == pytest.approx(0.60 + 0.01 * np.log1p(5), rel=1e-12)
+    assert {"figures/fit_g_tw.png", "figures/fit_tau_tw.png", "figures/fit_compaction.png",
+            "figures/fit_trap_model.png"} <= set(out["figures"])
     for f in out["figures"]:
         assert (run / f).stat().st_size > 1000
     with h5py.File(run / "run.h5") as h5:

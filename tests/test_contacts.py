@@ -120,18 +120,39 @@ def test_tail_fit_recovers_exponential():
 
 
 def test_rest_state_stats_of_the_golden_pack():
+    """The golden dumps are fixed (tests/data/pack/README.md): their statistics are pinned.
+
+    What can move them is only floating-point summation order (1e-15) or a change in the
+    analysis: the mean normal force to 1e-9 relative, the coordination numbers exactly (ratios
+    of integers), the tail's rate to 1e-9. Physically: a bead pack under its own buoyant
+    weight has a mean normal force of a few m g' (m g' = 1.2e-10 kg x 5.89 m/s^2 = 7e-10 N;
+    here 3.0 m g'), and Silbert (2010) gives Z ~ 4.5 for a gravity-settled pack at mu = 0.5.
+    """
     pairs, walls, atoms, rad = _state(0)
     f = contact_forces(MATERIAL, pairs, walls, radius_of=rad)
     s = rest_state_stats(f, (pairs["id_i"], pairs["id_j"]), walls["id_particle"], atoms["id"])
     assert s.n_contacts == 479 + 33
-    # mean normal force of a bead pack under its own buoyant weight is of order m g' times
-    # a few: m g' = 1.2e-10 kg x 5.89 m/s^2 = 7e-10 N
-    assert 7e-10 < s.mean_fn < 1e-8
-    # a loose gravity-settled frictional pack: 4 < Z < 6 (Silbert 2010 gives ~4.5 at mu 0.5)
-    assert 4.0 < s.coordination["coordination_no_rattlers"] < 6.0
+    assert s.mean_fn == pytest.approx(2.1107241827607185e-09, rel=1e-9)
+    assert s.coordination["coordination_no_rattlers"] == pytest.approx(329 / 73, rel=1e-14)
     assert s.coordination["coordination"] <= s.coordination["coordination_no_rattlers"]
     assert np.sum(s.fn_linear.density * np.diff(s.fn_linear.edges)) == pytest.approx(1, abs=.01)
-    assert 0.5 < s.tail["beta"] < 2.0
+    assert s.tail["beta"] == pytest.approx(1.025285184593373, rel=1e-9)
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_the_floor_carries_the_buoyant_weight_of_the_golden_pack(k):
+    """At rest the floor's contact forces carry the pile's buoyant weight, sum(m) g' with
+    rho = 2500 kg/m^3 and g' = 5.89 m/s^2 (pack.in; no overburden on this pack): the drag is
+    gone and the periodic sides carry nothing. Measured: 4e-4, 1e-6, 1e-6 and 2.8e-3 (the pack
+    after the strong tap still creeps when its relaxation stops) of the weight; 0.5 % is the
+    tolerance, so a 1 % error in the wall forces or the weight fails."""
+    _, walls, atoms, _ = _state(k)
+    weight = float(np.sum(2500.0 * 4 / 3 * np.pi * atoms["radius"] ** 3)) * 5.89
+    assert np.sum(walls["force"][:, 2]) == pytest.approx(weight, rel=5e-3)
+    assert np.sum(walls["force_normal"][:, 2]) == pytest.approx(weight, rel=5e-3)
+    # the floor is flat: its normal forces point up, their lateral sum vanishes
+    assert np.all(walls["force_normal"][:, 2] > 0)
+    assert np.abs(np.sum(walls["force_normal"][:, :2], axis=0)).max() < 1e-6 * weight
 
 
 def test_material_rejects_nonsense():

@@ -69,8 +69,9 @@ def test_sweep_runs_share_the_pack_and_fit_together(tmp_path, liggghts_bin):
     # 140-bead pile may decorrelate within one tap)
     assert main(["fit", str(out)]) == 0
     fit = json.loads((out / "fit.json").read_text())
-    labels = [r["label"] for r in fit["members"]] + [r["label"] for r in fit["not_fitted"]]
-    assert sorted(labels) == ["taps=0", "taps=2"]
+    # both members are fitted (7 kept states each): the checks below run on two rows
+    assert sorted(r["label"] for r in fit["members"]) == ["taps=0", "taps=2"]
+    assert fit["not_fitted"] == []
     for r in fit["members"]:
         member = json.loads((out / r["label"] / "fit.json").read_text())
         assert r["phi_s"] == member["phi_s"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import h5py
 import pytest
 from taplab.analysis.trap import forms as trap_forms
 from taplab.workflow import cli
@@ -29,7 +30,6 @@ def test_taps_clock_with_tau(capsys, tmp_path):
 
 
 def test_hdf5_output_carries_units(tmp_path, capsys):
-    h5py = pytest.importorskip("h5py")
     target = tmp_path / "model.h5"
     assert cli.main(["model", "--dsigma", "0.05", "--times", "1,10", "--tau",
                      "--h5", str(target)]) == 0

@@ -227,8 +227,8 @@ def test_analyze_bad_input(tmp_path):
     assert main(["analyze", str(run), "--ignore-lock"]) == 2
 
 
-def _liggghts(deck: str, out: Path, **variables) -> None:
-    args = ["liggghts", "-in", str(DATA / deck), "-var", "out", str(out)]
+def _liggghts(exe: str, deck: str, out: Path, **variables) -> None:
+    args = [exe, "-in", str(DATA / deck), "-var", "out", str(out)]
     for name, value in variables.items():
         args += ["-var", name, str(value)]
     args += ["-log", str(out / "log.lammps"), "-screen", "/dev/null"]
@@ -237,13 +237,16 @@ def _liggghts(deck: str, out: Path, **variables) -> None:
 
 
 @pytest.fixture(scope="module")
-def deck_run(tmp_path_factory):
-    """The golden deck pack.in run afresh (~20 s): its dumps and its settled.restart."""
-    if shutil.which("liggghts") is None:
-        pytest.skip("liggghts not installed")
+def deck_run(tmp_path_factory, liggghts_bin):
+    """The golden deck pack.in run afresh (~20 s): its dumps and its settled.restart.
+
+    The binary is conftest's (``TAPLAB_LIGGGHTS`` or ``liggghts``); its tests carry the
+    ``liggghts`` marker, so a missing binary skips them on a developer's machine and fails
+    them in CI.
+    """
     out = tmp_path_factory.mktemp("pack")
     shutil.copy(DATA / "floor.stl", out / "floor.stl")
-    _liggghts("pack.in", out, stl=out / "floor.stl")
+    _liggghts(liggghts_bin, "pack.in", out, stl=out / "floor.stl")
     return out
 
 
@@ -256,6 +259,27 @@ def test_deck_reproduces_the_detector_cases(deck_run):
     # one rank, same deck, same build: LIGGGHTS is deterministic, the golden files repeat
     gold = load_state(0)
     assert np.array_equal(gold.position, st[0].position)
+
+
+def test_a_kept_state_gap_is_not_bridged(tmp_path, states):
+    """Yields only between consecutive kept states: with state 1 gone (as a log schedule
+    leaves taps without the state before), taps 1 and 2 get no F (state 0 -> 2 would count
+    two taps' yields as one), and tap 3's F is detect_yields' on states 2 and 3 exactly."""
+    import h5py
+    from taplab.workflow.cli import main
+
+    run = build_run(tmp_path / "run")
+    with h5py.File(run / "run.h5", "r+") as h5:
+        del h5["states/000001"]
+    assert main(["analyze", str(run), "--no-figures"]) == 0
+    summary = json.loads((run / "summary.json").read_text())
+    F = [t["sliding_fraction"] for t in summary["taps"]]
+    assert F[0] is None and F[1] is None
+    assert F[2] == pytest.approx(detect_yields(states[2], states[3], MATERIAL).yield_fraction,
+                                 abs=1e-12)
+    with h5py.File(run / "run.h5") as h5:
+        assert h5["analysis/yields/tap"][()].tolist() == [3]
+        assert np.isnan(h5["taps/sliding_fraction"][()][:2]).all()
 
 
 def test_analyze_states_kept_without_particles_or_contacts(tmp_path):
@@ -277,10 +301,10 @@ def test_analyze_states_kept_without_particles_or_contacts(tmp_path):
 
 
 @pytest.mark.liggghts
-def test_yield_fraction_grows_with_tap_amplitude(deck_run, tmp_path):
+def test_yield_fraction_grows_with_tap_amplitude(deck_run, tmp_path, liggghts_bin):
     """Taps of 1e-11, 1e-10, 1e-9 m on the settled pack (sweep.in, ~4 s): F grows."""
     shutil.copy(DATA / "floor.stl", tmp_path / "floor.stl")
-    _liggghts("sweep.in", tmp_path, stl=tmp_path / "floor.stl",
+    _liggghts(liggghts_bin, "sweep.in", tmp_path, stl=tmp_path / "floor.stl",
               restart=deck_run / "settled.restart")
     st = [load_state(k, tmp_path) for k in range(4)]
     # the restart carries the contact springs: state 0 is the settled state of pack.in
