@@ -9,7 +9,7 @@ STAMP_PIP := $(VENV)/.pip-done
 DEMO_OUT ?= demo-run
 NP ?= $(shell nproc 2>/dev/null | awk '{print ($$1 > 1) ? 2 : 1}')
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test test-fast lint bench clean
 
 setup: $(STAMP_PIP)
 
@@ -40,6 +40,11 @@ demo: setup
 test: setup
 	$(BIN)/ruff check workflow analysis tests benchmarks
 	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q
+
+# The fast tier (docs/testing.md): no LIGGGHTS, no rendering, nothing marked slow.
+test-fast: setup
+	$(BIN)/ruff check workflow analysis tests benchmarks
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q -m "not liggghts and not render and not slow"
 
 lint: setup
 	$(BIN)/ruff check workflow analysis tests benchmarks

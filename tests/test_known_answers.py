@@ -193,3 +193,49 @@ def test_dem_contacts_refuses_a_fraction_above_one_and_counts_without_the_column
         h5["taps/sliding_fraction"][...] = f
     with RunData(root) as run, pytest.raises(DataError, match="exceeds 1"):
         readers.dem_contacts(run, "gentle")
+
+
+@pytest.mark.liggghts
+def test_summary_F_equals_detect_yields_on_a_real_tiny_run(tiny_run, tmp_path):
+    """The same independent path on real LIGGGHTS output (the shipped tiny protocol, whose
+    gentle taps slide contacts as well as break them): every F in summary.json is
+    detect_yields' on the two states around its tap, read from run.h5 with h5py, with the
+    modulus and friction of params.json."""
+    import json
+    import shutil
+
+    root = tmp_path / "tiny"
+    shutil.copytree(tiny_run, root, symlinks=True)
+    analyze_run(root, figures=False)
+    s = json.loads((root / "summary.json").read_text())
+    beads = json.loads((root / "params.json").read_text())["scene"]["beads"]
+    from taplab.analysis.contacts import Material
+
+    material = Material(beads["youngs_modulus_pa"], beads["poisson_ratio"], beads["friction"])
+    with RunData(root) as run:
+        period = run.periods()
+    checked = 0
+    with h5py.File(root / "run.h5") as h5:
+        kept = sorted(int(k) for k in h5["states"])
+
+        def state(tap):
+            g = h5[f"states/{tap:06d}"]
+            if "pairs" not in g:
+                return None
+            cols = {k: {n: g[k][n][()] for n in g[k]} for k in ("pairs", "walls") if k in g}
+            return ContactState(g["particles/id"][()], g["particles/position"][()],
+                                g["particles/radius"][()], cols["pairs"], cols.get("walls"),
+                                period=period)
+
+        for row in s["taps"]:
+            tap = row["index"]
+            before = state(tap - 1) if tap - 1 in kept else None
+            after = state(tap) if tap in kept else None
+            if before is None or after is None:
+                assert row["sliding_fraction"] is None, tap
+                continue
+            ev = detect_yields(before, after, material)
+            assert row["sliding_fraction"] == pytest.approx(ev.yield_fraction, abs=1e-12), tap
+            checked += 1
+    assert checked >= 3  # the gentle taps
+
