@@ -10,7 +10,7 @@ STAMP_PIP := $(VENV)/.pip-done
 DEMO_OUT ?= demo-run
 NP ?= $(shell nproc 2>/dev/null | awk '{print ($$1 > 1) ? 2 : 1}')
 
-.PHONY: setup demo test lint bench bench-physics clean
+.PHONY: setup demo test test-fast lint bench bench-physics clean
 
 setup: $(STAMP_PIP)
 
@@ -41,6 +41,11 @@ demo: setup
 test: setup
 	$(BIN)/ruff check workflow analysis tests benchmarks
 	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q
+
+# The fast tier (docs/testing.md): no LIGGGHTS, no rendering, nothing marked slow.
+test-fast: setup
+	$(BIN)/ruff check workflow analysis tests benchmarks
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q -m "not liggghts and not render and not slow"
 
 lint: setup
 	$(BIN)/ruff check workflow analysis tests benchmarks
