@@ -67,6 +67,22 @@ def run_all(work: Path, window: float, moduli: list[float], gentle: int, replica
     return done
 
 
+def collect(work: Path, moduli: list[float], replicas: int) -> list[tuple[int, float, Path]]:
+    """The complete runs already in ``work`` (nothing is run); a missing one is reported."""
+    done = []
+    for k in range(replicas):
+        for e in moduli:
+            out = run_dir(work, k + 1, e)
+            summary = out / "summary.json"
+            status = json.loads(summary.read_text()).get("status") if summary.is_file() else None
+            if status == "complete":
+                done.append((k + 1, e, out))
+            else:
+                print(f"pack {k + 1}, E = {e:.3g} Pa: not complete ({status}), left out",
+                      flush=True)
+    return done
+
+
 def summarise(rows: list[dict]) -> dict:
     """Per modulus: mean and pack-to-pack sem of F, the slip fractions, the displacement;
     and the power law of the displacement in E."""
@@ -103,13 +119,16 @@ def main() -> None:
     ap.add_argument("--replicas", type=int, default=1, help="independent packs")
     ap.add_argument("--np", type=int, default=1)
     ap.add_argument("--run-only", action="store_true", help="run, do not analyse")
+    ap.add_argument("--collect", action="store_true",
+                    help="run nothing: analyse the complete runs already in --work")
     ap.add_argument("--bare", action="store_true", help="also time one taplab tap against a "
                     "bare LIGGGHTS run of the same restart and steps (10 MPa and 100 MPa)")
     args = ap.parse_args()
     moduli = [float(v) for v in args.moduli.split(",")]
     if args.replicas > len(refpack.SEEDS):
         raise SystemExit(f"--replicas <= {len(refpack.SEEDS)}")
-    done = run_all(args.work, args.window, moduli, args.gentle, args.replicas, args.np)
+    done = (collect(args.work, moduli, args.replicas) if args.collect else
+            run_all(args.work, args.window, moduli, args.gentle, args.replicas, args.np))
     if args.run_only:
         return
     rows = []
