@@ -226,8 +226,8 @@ def analyse(pairs: Sequence[tuple[int, RestState]], stage: str,
     method
         ``"gaussian"`` or ``"sinc"``, see :func:`taplab.analysis.dws.decorrelation_variable`.
     displacement_scale
-        Factor on the relative displacements (see
-        :func:`taplab.analysis.dws.hertz_displacement_scale`).
+        Factor (> 0) on the relative displacements
+        (:func:`taplab.analysis.dws.msdws`).
 
     Raises
     ------

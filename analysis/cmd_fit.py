@@ -65,9 +65,9 @@ def register(subparsers) -> None:
                    help="displacements to X: k0^2 <dr^2> (gaussian) or the per-particle "
                         "isotropic phase factor (sinc, robust to a few large movers)")
     p.add_argument("--displacement-scale", default="1",
-                   help="factor on the DEM's relative displacements before DWS, or 'hertz' "
-                        "for (E/E_real)^(2/3) of the run's softened modulus (contact "
-                        "deformation and slip scale as Hertz overlaps)")
+                   help="factor (> 0) on the DEM's relative displacements before DWS, "
+                        "recorded in fit.json; 1 keeps the DEM's own (no rescaling by the "
+                        "softened modulus: docs/aging-analysis.md)")
     p.add_argument("--clock", choices=("taps", "continuous"), default="taps",
                    help="time of the trap model: discrete taps or the paper's continuous time")
     p.add_argument("--fit-time-scale", action="store_true",
@@ -89,6 +89,7 @@ def main(args: argparse.Namespace) -> int:
         displacement_scale=args.displacement_scale, clock=args.clock,
         fit_time_scale=args.fit_time_scale, compare=tuple(args.compare),
         figures=not args.no_figures)
+    opts.scale()  # a bad --displacement-scale stops here, not once per member of a sweep
     if replicas.is_set(args.run):
         for line in describe_replica_set(fit_replica_set(args.run, opts, progress=print)):
             print(line)

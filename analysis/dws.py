@@ -293,22 +293,6 @@ def decorrelation_variable(
     raise InputError("dws.method", method, f"one of {', '.join(METHODS)}")
 
 
-def hertz_displacement_scale(youngs_modulus: float, youngs_modulus_real: float) -> float:
-    """Factor mapping relative displacements of a softened DEM onto the real beads.
-
-    In the gentle regime beads move by contact deformation and frictional slip, not by
-    rearrangement. At a given (gravity-set) force a Hertz overlap goes as ``E^(-2/3)``, and
-    so does the slip released when a contact yields, ``mu F_n / k_t`` with
-    ``k_t ~ E sqrt(R delta) ~ E^(2/3)``. Displacements of a DEM run with a softened modulus
-    ``E`` therefore map onto the real material as ``(E / E_real)^(2/3)``. This is an
-    assumption about the mechanism: it does not hold for rearrangements (moves of order a
-    diameter), and ``taplab fit`` reports the raw and the rescaled analyses side by side.
-    """
-    if not (youngs_modulus > 0 and youngs_modulus_real > 0):
-        raise InputError("dws.youngs_modulus", (youngs_modulus, youngs_modulus_real), "> 0")
-    return float((youngs_modulus / youngs_modulus_real) ** (2.0 / 3.0))
-
-
 @dataclass(frozen=True)
 class ProbeVolume:
     """The illuminated slab of the pile, scaled from the paper to the simulated window.
@@ -414,8 +398,8 @@ def msdws(
     affine
         Remove the affine part (default) or the mean translation only.
     displacement_scale
-        Factor applied to the relative displacements before they make ``X`` (see
-        :func:`hertz_displacement_scale`); ``msd`` is reported scaled too.
+        Factor (> 0) applied to the relative displacements before they make ``X``; ``msd``
+        is reported scaled too.
 
     Returns
     -------

@@ -8,11 +8,11 @@ recomputed (taplab's run directories resume), so rerunning this script on the sa
 only redoes ``analyze`` and ``fit`` and prints the table again.
 
 Prints one row per packing fraction: phi_s, the rise of phi over the gentle taps, tau at
-t_w = 10 and 100, beta and alpha with their 95 % intervals (Hertz-rescaled displacements; the
-raw ones are printed where measured), how many tau lie beyond the longest lag (extrapolated),
-the yield fraction of the first and last gentle tap, the trap model's x, and each run's wall
-time and seconds per tap. Writes benchmarks/out/fig3.json and copies the sweep's figures
-(fit_tau_tw_hertz.png, fit_exponents.png, fit_compaction.png) beside it as fig3_*.png.
+t_w = 10 and 100, beta and alpha with their 95 % intervals, how many tau lie beyond the
+longest lag (extrapolated), the yield fraction of the first and last gentle tap, the trap
+model's x, and each run's wall time and seconds per tap. Writes benchmarks/out/fig3.json and
+copies the sweep's figures (fit_tau_tw.png, fit_exponents.png, fit_compaction.png) beside it
+as fig3_*.png.
 """
 
 from __future__ import annotations
@@ -72,29 +72,26 @@ def main(argv=None) -> int:
     print("\n".join(describe_sweep(fit)))
     rows = [_member_row(m, args.out) for m in fit["members"]]
 
-    head = ("run", "phi_s", "dphi gentle", "tau(10)", "tau(100)", "beta (Hertz)",
-            "alpha (Hertz)", "tau > lag", "F first->last", "trap x", "wall s", "s/tap")
+    head = ("run", "phi_s", "dphi gentle", "tau(10)", "tau(100)", "beta",
+            "alpha", "tau > lag", "F first->last", "trap x", "wall s", "s/tap")
     print(" | ".join(head))
     for r in rows:
-        tau = r["tau_at_tw_hertz"]
+        tau = r["tau_at_tw"]
         fmt = [r["label"], f"{r['phi_s']:.4f}",
                f"{r['phi_bulk_end'] - r['phi_s']:+.4f}" if r["phi_bulk_end"] else "n/a",
                *(f"{tau[k]:.0f}" if tau[k] else "n/a" for k in ("10", "100")),
-               _ci(r["beta_hertz"], r["beta_hertz_ci95"]),
-               _ci(r["alpha_hertz"], r["alpha_hertz_ci95"]),
-               f"{r['n_tau_beyond_longest_lag_hertz']}/{r['n_tau_hertz']}",
+               _ci(r["beta"], r["beta_ci95"]),
+               _ci(r["alpha"], r["alpha_ci95"]),
+               f"{r['n_tau_beyond_longest_lag']}/{r['n_tau']}",
                f"{r['F_first']:.2f}->{r['F_last']:.2f}" if r["F_first"] else "n/a",
                _ci(r["dsigma_over_sigma0"], r["dsigma_over_sigma0_ci95"]),
                f"{r['wall_time_s']:.0f}", f"{r['s_per_tap']:.1f}"]
         print(" | ".join(fmt))
-        if r["beta"] is not None:
-            print(f"  raw displacements: beta {_ci(r['beta'], r['beta_ci95'])}, "
-                  f"alpha {_ci(r['alpha'], r['alpha_ci95'])}")
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "fig3.json").write_text(json.dumps(
         {"protocol": args.protocol, "np": args.np, "out": str(args.out), "rows": rows,
          "this_invocation_s": time.perf_counter() - t0}, indent=1))
-    for name in ("fit_tau_tw_hertz.png", "fit_exponents.png", "fit_compaction.png"):
+    for name in ("fit_tau_tw.png", "fit_exponents.png", "fit_compaction.png"):
         src = args.out / "figures" / name
         if src.is_file():
             shutil.copyfile(src, OUT / f"fig3_{name.removeprefix('fit_')}")

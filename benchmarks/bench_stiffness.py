@@ -16,9 +16,10 @@ repeats everything on K packs (independent preparation seeds).
 Writes ``benchmarks/out/stiffness_reference.json``: one row per (pack, E) with
 youngs_modulus_pa, n_particles, n_taps, F (mean over the gentle taps after the first), F_null,
 sliding_fraction_by_slip_m, the median non-affine displacement per tap, particle-steps and
-LIGGGHTS seconds; per E the mean over packs; the exponent of the displacements in E (the
-"Hertz-rescaled" DWS reading assumed (E/E_real)^(2/3)); and the cost of a taplab tap against
-a bare LIGGGHTS run of the same restart and steps (``--bare``).
+LIGGGHTS seconds; per E the mean over packs; the exponent of the displacements in E, beside
+the -2/3 a Hertz overlap at fixed force would give (``hertz_assumption``: what an elastic
+displacement would follow); and the cost of a taplab tap against a bare LIGGGHTS run of the
+same restart and steps (``--bare``).
 
     .venv/bin/python benchmarks/bench_stiffness.py --work /work/runs/stiffness --replicas 2
 """

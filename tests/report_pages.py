@@ -106,9 +106,6 @@ def fit() -> dict[str, Any]:
                 "tau_ci95": [[1.1, 3.6], [2.7, 7.5], [6.1, 17.9], [9.4, 37.0], [20.0, 60.0]],
                 "alpha": [0.39, 0.41, 0.47, 0.47, 0.5], "max_lag": [19, 18, 16, 12, 4],
                 "unsuccessful": {"0": "g is below 0.05 from the first lag: tau < 1"}},
-        "hertz_rescaled": {"displacement_scale": 0.0029,
-                           "alpha": {"value": None, "message": "g stays above 0.95"},
-                           "beta": {"value": None, "message": "power law not fitted"}},
         "trap_model": {
             "paper_fit": {"dsigma_over_sigma0": 0.0061,
                           "dsigma_over_sigma0_ci95": [0.0049, 0.0075]},

@@ -193,6 +193,62 @@ def test_cli_fit_writes_fit_json_and_figures(tmp_path):
         assert h5["fit/msd"].attrs["units"] == "m^2"
 
 
+def _keys(obj) -> set[str]:
+    """Every key of a JSON document, at any depth."""
+    if isinstance(obj, dict):
+        return set(obj) | {k for v in obj.values() for k in _keys(v)}
+    if isinstance(obj, list):
+        return {k for v in obj for k in _keys(v)}
+    return set()
+
+
+def test_cli_fit_writes_one_analysis_and_a_users_factor(tmp_path):
+    """One analysis of the DEM's displacements, even for a run that records its softened and
+    real moduli (earlier versions added a block with them rescaled by (E/E_real)^(2/3)); a
+    factor given with --displacement-scale is applied and recorded."""
+    import json
+
+    from taplab.workflow.cli import main
+
+    run = _aging_member(tmp_path / "run", n_pre=5, c=(8e-9) ** 2, seed=2)
+    (run / "params.json").write_text(json.dumps(
+        {"scene": {"beads": {"youngs_modulus_pa": 1e7, "youngs_modulus_real_pa": 6.3e10}}}))
+    assert main(["fit", str(run), "--no-figures"]) == 0
+    raw = json.loads((run / "fit.json").read_text())
+    assert "hertz_rescaled" not in raw
+    assert not [k for k in _keys(raw) if "hertz" in k.lower()]
+    assert raw["displacement_scale"] == 1.0
+    assert raw["beta"]["value"] == pytest.approx(1.0, abs=0.2)  # as in the test above
+    assert main(["fit", str(run), "--no-figures", "--displacement-scale", "0.5"]) == 0
+    half = json.loads((run / "fit.json").read_text())
+    assert "hertz_rescaled" not in half and half["displacement_scale"] == 0.5
+    for k in ("min", "median", "max"):  # the rms is linear in the factor
+        assert half["rms_relative_displacement_m"][k] == pytest.approx(
+            0.5 * raw["rms_relative_displacement_m"][k], rel=1e-9)
+
+
+def test_cli_fit_refuses_the_dropped_hertz_scale(tmp_path, capsys):
+    """--displacement-scale hertz was the (E/E_real)^(2/3) rescaling: refused, exit 2, with
+    the option, the value, what is allowed and why; nothing is written. The run records both
+    moduli, which that rescaling needed."""
+    import json
+
+    from taplab.workflow.cli import main
+
+    run = _aging_member(tmp_path / "run", n_pre=5, c=(8e-9) ** 2, seed=2)
+    (run / "params.json").write_text(json.dumps(
+        {"scene": {"beads": {"youngs_modulus_pa": 1e7, "youngs_modulus_real_pa": 6.3e10}}}))
+    assert main(["fit", str(run), "--displacement-scale", "hertz"]) == 2
+    err = capsys.readouterr().err
+    assert "--displacement-scale = 'hertz' is not allowed; expected a number > 0" in err
+    assert "grows with E" in err and "docs/aging-analysis.md" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not (run / "fit.json").exists() and not (run / "figures").exists()
+    for bad in ("0", "-1", "nan", "inf"):
+        assert main(["fit", str(run), "--no-figures", "--displacement-scale", bad]) == 2
+        assert "--displacement-scale" in capsys.readouterr().err, bad
+
+
 def test_cli_fit_too_few_states_exits_2(tmp_path, capsys):
     from taplab.workflow.cli import main
 

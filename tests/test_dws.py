@@ -157,10 +157,8 @@ def test_bad_optics_are_rejected_with_field_names():
         dws.decorrelation_variable(np.zeros((3, 3)), method="nope")
 
 
-def test_hertz_displacement_scale():
-    # (1e7 / 6.3e10)^(2/3): Hertz overlaps and slips at fixed force scale as E^(-2/3).
-    s = dws.hertz_displacement_scale(1e7, 6.3e10)
-    assert s == pytest.approx((1e7 / 6.3e10) ** (2 / 3), rel=1e-12)
+def test_displacement_scale_multiplies_the_relative_displacements():
+    s = 0.3  # a user's factor (taplab fit --displacement-scale)
     x0 = _pack(n=500, seed=8)
     x1 = x0 + np.random.default_rng(9).normal(0, 1e-7, x0.shape)
     raw = dws.msdws(x0, x1)
@@ -168,3 +166,5 @@ def test_hertz_displacement_scale():
     # msd is quadratic in the displacements: exact up to round-off.
     assert scaled.msd == pytest.approx(raw.msd * s * s, rel=1e-10)
     assert scaled.g > raw.g
+    with pytest.raises(InputError, match="displacement_scale"):
+        dws.msdws(x0, x1, displacement_scale=0.0)

@@ -79,10 +79,9 @@ def test_headline_of_a_fitted_run_against_the_paper_and_the_model(tmp_path: Path
                  "1/F ~ t_w^0.95", "at this run's x: 1.01 [0.975, 1.05]",
                  "5.68e+05 taps at this run's x", "a few strong taps reset"):
         assert text in headline, text
-    # tau: 10 interpolated in the measured 1 ... 16, 100 outside them; Hertz: the fit's reason
+    # tau: 10 interpolated in the measured 1 ... 16, 100 outside them
     assert 'τ at t_w = 10 gentle taps</td><td class="run">23.9 taps' in headline  # 8 ... 16
     assert "t_w = 100 lies outside the waiting times with a measured τ (1 … 16)" in headline
-    assert "g stays above 0.95" in headline
     # the slip thresholds and the null-tap control of summary.json
     assert "F, contacts slid by more than 1e-09 m" in headline
     assert ('<span class="pass">passed</span>: mean F 0.0002 (5 taps) against 0.00899 for '
@@ -128,7 +127,7 @@ def test_aggregated_fit_shows_mean_and_sem() -> None:
            "F_sem": [0.005, 0.004, 0.002], "F_avg_mean": 0.033, "F_avg_sem": 0.003,
            "F_avg_n": 4, "x_mean": 0.04, "x_sem": 0.01, "x_n": 3,
            "tau_at_tw_mean": {"10": 25.0, "100": None}, "tau_at_tw_sem": {"10": 4.0},
-           "tau_at_tw_n": {"10": 2}, "alpha_hertz_mean": 0.6, "alpha_hertz_sem": 0.1}
+           "tau_at_tw_n": {"10": 2}}
     rows = {r.quantity: r for g in report_headline.run_headline(Sources(fit=fit))
             for r in g.rows}
     assert rows["yield fraction F per gentle tap"].run == (
@@ -136,8 +135,35 @@ def test_aggregated_fit_shows_mean_and_sem() -> None:
     assert rows["trap model x = δσ/(μ σ0)"].run == "0.04 ± 0.01 (mean ± sem of 3)"
     assert rows["τ at t_w = 10 gentle taps"].run == "25 ± 4 (mean ± sem of 2)"
     assert not rows["τ at t_w = 100 gentle taps"].measured
-    assert rows["α, displacements rescaled to glass stiffness"].run.startswith("0.6 ± 0.1")
     assert "F_avg" not in rows and "tau_at_tw" not in rows
+
+
+def test_an_older_fit_json_with_the_dropped_rescaled_reading_still_renders(tmp_path: Path):
+    """fit.json of earlier versions held a ``hertz_rescaled`` block (displacements times
+    (E/E_real)^(2/3)) and aggregates held ``*_hertz`` keys, beside figures of that reading:
+    the page renders and shows none of them, the raw numbers as before."""
+    root = dress_run(tmp_path / "run", figures={"fit_g_tw.png": (40, 30),
+                                                "fit_g_tw_hertz.png": (41, 31),
+                                                "fit_tau_tw_hertz.png": (42, 32)})
+    old = store.read_json(root / "fit.json")
+    old["hertz_rescaled"] = {"displacement_scale": 0.0029,
+                             "alpha": {"value": 0.9371, "ci95": [0.9, 0.96]},
+                             "beta": {"value": 0.01234, "ci95": [0.01, 0.015]}}
+    store.write_json_atomic(root / "fit.json", old)
+    page = report.write_report(root, scenes=False).read_text()
+    headline = html.unescape(page[page.index('id="result"'):page.index('id="compaction"')])
+    assert "0.439 [0.373, 0.506]" in headline and "1.03 [0.685, 1.38]" in headline
+    assert "0.937" not in headline and "0.0123" not in headline
+    assert "rescaled" not in headline and "Hertz," not in headline
+    # the raw g(t_w, t) is on the page; the two figures of the dropped reading are not
+    assert "<code>figures/fit_g_tw.png</code>" in page
+    assert "fit_g_tw_hertz" not in page and "fit_tau_tw_hertz" not in page
+    rows = {r.quantity for g in report_headline.run_headline(Sources(fit={
+        "replicas": 3, "alpha_mean": 0.7, "alpha_sem": 0.1, "alpha_hertz_mean": 0.6,
+        "alpha_hertz_sem": 0.1, "beta_hertz_mean": 0.02, "beta_hertz_sem": 0.01}))
+        for r in g.rows}
+    assert "α, stretching exponent of g(t_w, t)" in rows
+    assert not any("hertz" in q.lower() or "rescaled" in q for q in rows), rows
 
 
 def test_null_control_fails_when_null_taps_yield_like_gentle_ones() -> None:
@@ -177,7 +203,7 @@ def test_classify_and_caption() -> None:
     # Names the analyses write today.
     for name, group in (("fit_trap_model", "yield"), ("trap_exponents", "yield"),
                         ("fit_compaction", "compaction"), ("fit_tau_tw", "tau"),
-                        ("fit_exponents", "tau"), ("fit_g_tw_hertz", "correlation"),
+                        ("fit_exponents", "tau"), ("fit_g_tw", "correlation"),
                         ("contacts_omega_y", "yield"), ("contacts_p_rej_A0", "yield"),
                         ("contacts_network", "forces"), ("contacts_mobilisation", "forces"),
                         ("contacts_yield_fraction", "yield")):

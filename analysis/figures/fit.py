@@ -259,10 +259,9 @@ def exponents_vs_phi(rows: Sequence[dict], path: Path) -> Path:
     Parameters
     ----------
     rows
-        One dict per run: ``phi_s``, ``alpha``, ``beta`` and their ``*_ci95``, and the same with
-        the suffix ``_hertz`` (the Hertz-rescaled analysis); missing values are skipped. A row
-        of a replica set holds means and their ``*_sem`` instead (``phi_s_sem`` too): its
-        error bars are then ± one standard error over packs.
+        One dict per run: ``phi_s``, ``alpha``, ``beta`` and their ``*_ci95``; missing values
+        are skipped. A row of a replica set holds means and their ``*_sem`` instead
+        (``phi_s_sem`` too): its error bars are then ± one standard error over packs.
     """
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), sharex=True)
@@ -270,18 +269,14 @@ def exponents_vs_phi(rows: Sequence[dict], path: Path) -> Path:
                                  (axes[1], "beta", PAPER_BETA, 0.2)):
         ax.axhspan(paper - band, paper + band, color="0.85",
                    label=f"experiment: {paper} $\\pm$ {band}")
-        for suffix, fmt, name in (("", "o", "raw DEM"), ("_hertz", "s", "Hertz-rescaled")):
-            pts = [(r["phi_s"], r[key + suffix], _interval(r, key + suffix),
-                    r.get("phi_s_sem") or 0.0) for r in rows
-                   if r.get("phi_s") is not None and r.get(key + suffix) is not None]
-            if not pts:
-                continue
+        pts = [(r["phi_s"], r[key], _interval(r, key), r.get("phi_s_sem") or 0.0)
+               for r in rows if r.get("phi_s") is not None and r.get(key) is not None]
+        if pts:
             x = np.array([p[0] for p in pts])
             y = np.array([p[1] for p in pts])
             ci = np.array([p[2] if p[2] else (p[1], p[1]) for p in pts], float)
             ax.errorbar(x, y, yerr=[y - ci[:, 0], ci[:, 1] - y],
-                        xerr=[p[3] for p in pts], fmt=fmt, ms=5, capsize=3,
-                        mfc="none" if suffix else None, label=name)
+                        xerr=[p[3] for p in pts], fmt="o", ms=5, capsize=3, label="DEM")
         ax.set_xlabel(r"$\phi_s$ (bulk, when the gentle taps start)")
         ax.set_ylabel(fr"$\{key}$")
         ax.legend(fontsize=7)

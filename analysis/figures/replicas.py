@@ -94,7 +94,7 @@ def yield_fraction(packs: Sequence[tuple[str, np.ndarray, np.ndarray]], spread: 
 
 def tau_vs_tw(panels: Sequence[tuple[str, Sequence[tuple[str, np.ndarray, np.ndarray]],
                                      CurveSpread]], path: Path) -> Path:
-    """tau(t_w) on log-log axes, one panel per analysis (raw DEM, Hertz-rescaled).
+    """tau(t_w) on log-log axes, one panel per analysis (``taplab fit SET`` draws one).
 
     Parameters
     ----------

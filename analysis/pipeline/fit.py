@@ -31,8 +31,8 @@ FIT_JSON = FIT
 class FitOptions:
     """What ``taplab fit`` does; the fields mirror its command-line options.
 
-    ``displacement_scale`` is a factor (or its text) or ``"hertz"``; ``compare`` names other
-    run directories drawn in the figures (their ``fit.json`` must exist).
+    ``displacement_scale`` is a factor > 0 (or its text); ``compare`` names other run
+    directories drawn in the figures (their ``fit.json`` must exist).
     """
 
     stage: str | None = None
@@ -59,21 +59,34 @@ class FitOptions:
         return dws.ProbeVolume(relative_height=self.probe_height,
                                thickness_d=self.probe_thickness, wall_margin_d=self.wall_margin)
 
-    def scale(self) -> float | str:
-        """The displacement scale as a number, or ``"hertz"``."""
+    def scale(self) -> float:
+        """The displacement scale as a number > 0.
+
+        Raises
+        ------
+        InputError
+            For anything else, ``"hertz"`` included: the rescaling by (E/E_real)^(2/3) it
+            used to select was dropped (the displacements do not follow Hertz's law).
+        """
         scale = self.displacement_scale
-        if scale == "hertz":
-            return scale
+        if isinstance(scale, str) and scale.strip().lower() == "hertz":
+            raise InputError("--displacement-scale", scale, "a number > 0 ('hertz' is no "
+                             "longer accepted: the measured displacement per gentle tap grows "
+                             "with E instead of following Hertz's E^(-2/3); see "
+                             "docs/aging-analysis.md)")
         try:
-            return float(scale)
+            value = float(scale)
         except (TypeError, ValueError):
-            raise InputError("--displacement-scale", scale, "a number > 0 or 'hertz'") from None
+            raise InputError("--displacement-scale", scale, "a number > 0") from None
+        if not (np.isfinite(value) and value > 0):
+            raise InputError("--displacement-scale", scale, "a number > 0")
+        return value
 
 
 def analyse_aging(run: RunData | str | Path, optics: dws.Optics | None = None,
                   probe: dws.ProbeVolume | None = None, stage: str | None = None,
                   period_x: float | None = None, method: str = dws.GAUSSIAN,
-                  periodic_y: bool | None = None, displacement_scale: float | str = 1.0
+                  periodic_y: bool | None = None, displacement_scale: float = 1.0
                   ) -> aging.AgingResult:
     """Synthetic MSDWS of a run's probing stage (:func:`taplab.analysis.aging.analyse`).
 
@@ -89,8 +102,7 @@ def analyse_aging(run: RunData | str | Path, optics: dws.Optics | None = None,
     periodic_y
         Whether y is periodic; default from the run parameters.
     displacement_scale
-        A factor, or ``"hertz"`` for :func:`taplab.analysis.dws.hertz_displacement_scale` of
-        the run's softened and real Young's moduli.
+        A factor on the relative displacements before they make the speckle correlation.
     """
     run = run if isinstance(run, RunData) else RunData(run)
     states = readers.rest_states(run)
@@ -99,12 +111,6 @@ def analyse_aging(run: RunData | str | Path, optics: dws.Optics | None = None,
     aging.require_states(pairs, stage)
     periodic_x, periodic_y_run = run.periodic()
     recorded = run.window_size()[0] if periodic_x else None
-    if displacement_scale == "hertz":
-        e, e_real = run.youngs_moduli()
-        if e is None or e_real is None:
-            raise InputError("fit.displacement_scale", "hertz", "a run whose parameters record "
-                             "youngs_modulus_pa and youngs_modulus_real_pa, or a number")
-        displacement_scale = dws.hertz_displacement_scale(e, e_real)
     return aging.analyse(pairs, stage, optics, probe,
                          aging.lateral_period(pairs, period_x, recorded),
                          periodic_y_run if periodic_y is None else bool(periodic_y),
@@ -201,25 +207,12 @@ def fit_run(root: str | Path, options: FitOptions | None = None) -> dict[str, An
             "phi_s": phi_s(taps, res.stage, initial if isinstance(initial, dict) else {}),
         }
         out.update(aging_block(res))
-        hertz = None
-        if res.displacement_scale == 1.0 and scale != "hertz":
-            # The raw DEM and its Hertz-rescaled reading side by side (the softened modulus
-            # makes every displacement (E_real/E)^(2/3) too large, see
-            # dws.hertz_displacement_scale).
-            try:
-                hertz = analyse_aging(run, optics, probe, res.stage, opts.period_x,
-                                      opts.method, opts.periodic_y, "hertz")
-            except InputError as exc:
-                out["hertz_rescaled"] = {"available": False, "message": str(exc)}
-            else:
-                out["hertz_rescaled"] = {"displacement_scale": hertz.displacement_scale,
-                                         **aging_block(hertz)}
         comp, curve = fit_compaction(taps, res.stage, "this run")
         out["compaction"] = comp
         trap = fit_trap.compare(contacts, out, opts.clock, opts.fit_time_scale)
         out["trap_model"] = trap.block
         out["messages"] = messages + run.notes
-        figures = (_figures(run.layout.figures, opts, res, hertz, out, curve, contacts, trap)
+        figures = (_figures(run.layout.figures, opts, res, out, curve, contacts, trap)
                    if opts.figures else [])
         out["figures"] = [str(p.relative_to(run.root)) for p in figures]
         store.write_json_atomic(run.root / FIT_JSON, out)
@@ -234,24 +227,17 @@ def describe(out: dict) -> list[str]:
              f"beta = {fmt(out['beta'].get('value'))}, "
              f"dsigma/(mu sigma0) = {fmt(trap.get('dsigma_over_sigma0'))} "
              f"-> {Path(out['run']) / FIT_JSON}"]
-    hz = out.get("hertz_rescaled", {})
-    if "alpha" in hz:
-        lines.append(f"  Hertz-rescaled (x {hz['displacement_scale']:.3g}): alpha = "
-                     f"{fmt(hz['alpha'].get('value'))}, beta = {fmt(hz['beta'].get('value'))}")
     lines.extend(f"  note: {msg}" for msg in out.get("messages", []))
     return lines
 
 
-def _figures(fig_dir: Path, opts: FitOptions, res, hertz, out: dict, curve, contacts,
+def _figures(fig_dir: Path, opts: FitOptions, res, out: dict, curve, contacts,
              trap: fit_trap.TrapComparison) -> list[Path]:
     """Figs. 1-3 from the DEM and the model comparison; returns the paths written."""
     figures = []
     fig_dir.mkdir(parents=True, exist_ok=True)
     figures.append(fit_figures.correlation_functions(res, fig_dir / "fit_g_tw.png"))
     curves = [tau_curve(out, f"this run, $\\phi_s$ = {fmt(out['phi_s'])}")]
-    if hertz is not None:
-        figures.append(fit_figures.correlation_functions(hertz, fig_dir / "fit_g_tw_hertz.png"))
-        curves.append(tau_curve(out["hertz_rescaled"], "this run, Hertz-rescaled"))
     for other in opts.compare:
         try:
             o = store.read_json(Path(other) / FIT_JSON)

@@ -5,9 +5,8 @@ Each member ``SWEEP/KEY=VALUE/`` is fitted by
 its own aggregated ``fit.json``); ``SWEEP/fit.json`` then holds one row per member with the
 keys of a plain sweep's rows (:mod:`taplab.analysis.pipeline.fit_sweep`) read as the means over
 its packs, each with its ``*_sem`` and ``*_n`` (``phi_s``, ``alpha``, ``beta``,
-``alpha_hertz``, ``beta_hertz``, ``dsigma_over_sigma0``, ``F_avg``, ``tau_at_tw``,
-``tau_at_tw_hertz``). Figures: the members' mean tau(t_w) (``fit_tau_tw.png``,
-``fit_tau_tw_hertz.png``), their mean phi(n) (``fit_compaction.png``) and alpha, beta against
+``dsigma_over_sigma0``, ``F_avg``, ``tau_at_tw``). Figures: the members' mean tau(t_w)
+(``fit_tau_tw.png``), their mean phi(n) (``fit_compaction.png``) and alpha, beta against
 phi_s with pack-to-pack error bars (``fit_exponents.png``).
 """
 
@@ -28,8 +27,8 @@ from taplab.workflow import replicas, store, sweeps
 from taplab.workflow.errors import InputError, TaplabError
 
 #: Row key of a plain sweep -> quantity of a replica set's fit.json.
-ROW_KEYS = {"phi_s": "phi_s", "alpha": "alpha", "beta": "beta", "alpha_hertz": "alpha_hertz",
-            "beta_hertz": "beta_hertz", "dsigma_over_sigma0": "x", "F_avg": "F_avg"}
+ROW_KEYS = {"phi_s": "phi_s", "alpha": "alpha", "beta": "beta", "dsigma_over_sigma0": "x",
+            "F_avg": "F_avg"}
 
 
 def fit_replica_sweep(root: str | Path, options: FitOptions | None = None,
@@ -91,14 +90,10 @@ def row(member: Path, out: dict[str, Any]) -> dict[str, Any]:
         r[key] = out[f"{name}_mean"]
         r[f"{key}_sem"] = out[f"{name}_sem"]
         r[f"{key}_n"] = out[f"{name}_n"]
-    for suffix in ("", "_hertz"):
-        base = "tau_at_tw" + suffix
-        r[base] = out[f"{base}_mean"]
-        r[f"{base}_sem"] = out[f"{base}_sem"]
-        r[f"{base}_n"] = out[f"{base}_n"]
-        r["tau_curve" + suffix] = {"t_w": out["tau_t_w" + suffix],
-                                   "tau": out["tau_mean" + suffix],
-                                   "tau_err": out["tau_sem" + suffix]}
+    r["tau_at_tw"] = out["tau_at_tw_mean"]
+    r["tau_at_tw_sem"] = out["tau_at_tw_sem"]
+    r["tau_at_tw_n"] = out["tau_at_tw_n"]
+    r["tau_curve"] = {"t_w": out["tau_t_w"], "tau": out["tau_mean"], "tau_err": out["tau_sem"]}
     return r
 
 
@@ -118,21 +113,20 @@ def describe_replica_sweep(out: dict[str, Any]) -> list[str]:
 def _figures(fig_dir: Path, rows: list[dict[str, Any]]) -> list[Path]:
     fig_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for suffix, name in (("", "fit_tau_tw.png"), ("_hertz", "fit_tau_tw_hertz.png")):
-        curves = []
-        for r in rows:
-            c = r["tau_curve" + suffix]
-            tau = np.asarray(c["tau"], float)
-            ok = np.isfinite(tau)
-            if not ok.any():
-                continue
-            err = np.nan_to_num(np.asarray(c["tau_err"], float)[ok], nan=0.0)
-            curves.append({"t_w": np.asarray(c["t_w"], float)[ok], "tau": tau[ok],
-                           "tau_err": err, "beta": None,
-                           "label": f"{r['label']}, $\\phi_s$ = {fmt(r['phi_s'], 3)}, "
-                                    f"mean ± sem of {r['replicas']} packs"})
-        if curves:
-            written.append(fit_figures.tau_vs_tw(curves, fig_dir / name))
+    curves = []
+    for r in rows:
+        c = r["tau_curve"]
+        tau = np.asarray(c["tau"], float)
+        ok = np.isfinite(tau)
+        if not ok.any():
+            continue
+        err = np.nan_to_num(np.asarray(c["tau_err"], float)[ok], nan=0.0)
+        curves.append({"t_w": np.asarray(c["t_w"], float)[ok], "tau": tau[ok],
+                       "tau_err": err, "beta": None,
+                       "label": f"{r['label']}, $\\phi_s$ = {fmt(r['phi_s'], 3)}, "
+                                f"mean ± sem of {r['replicas']} packs"})
+    if curves:
+        written.append(fit_figures.tau_vs_tw(curves, fig_dir / "fit_tau_tw.png"))
     comp = [c for r in rows if (c := _mean_compaction(Path(r["run"]), r["label"]))]
     if comp:
         written.append(fit_figures.compaction(comp, fig_dir / "fit_compaction.png"))

@@ -6,14 +6,14 @@ does (``SET/replica=K/fit.json``), then writes ``SET/fit.json``::
 
     replicas            N, the replica runs found (replicas_planned: the manifest's count)
     members             one row per replica: its seed, status, F_avg, phi_s, alpha, beta,
-                        alpha_hertz, beta_hertz, x, tau_at_tw{,_hertz} ("10", "100"), message
+                        x, tau_at_tw ("10", "100"), message
     not_fitted          replicas whose fit failed, with why (their F and phi_s still count)
     F_t_w               waiting times (gentle taps before the tap) of the probing taps kept
     F_mean, F_sem, F_n  yield fraction per tap (summary.json's sliding_fraction) over packs
-    NAME_mean, _sem, _n for NAME in F_avg, phi_s, alpha, beta, alpha_hertz, beta_hertz, x
-    tau_t_w, tau_mean, tau_sem, tau_n (and *_hertz)
+    NAME_mean, _sem, _n for NAME in F_avg, phi_s, alpha, beta, x
+    tau_t_w, tau_mean, tau_sem, tau_n
                         tau at common t_w, each replica's tau(t_w) interpolated log-log
-    tau_at_tw_mean, _sem, _n (and tau_at_tw_hertz_*)
+    tau_at_tw_mean, _sem, _n
                         the same at t_w = 10, 100 (as a sweep's rows), keyed "10", "100"
     missing             per quantity, how many replicas had no value (left out, not guessed)
     figures             SET/figures/replicas_yield_fraction.png, replicas_fit_tau_tw.png,
@@ -142,19 +142,16 @@ def aggregate(rows: list[dict[str, Any]], runs: list[ReplicaRun],
                            "F_sem": F.sem.tolist(), "F_n": F.n.tolist()}
     values: dict[str, list] = {name: [r[name] for r in rows] for name, _ in SCALARS}
     out.update(rs.summarise(values))
-    for suffix in ("", "_hertz"):
-        tabs = [fit_values(f)["tau" + suffix] for f in fits if f is not None]
-        tau = tau_common(tabs)
-        out["tau_t_w" + suffix] = tau.x.tolist()
-        out["tau_mean" + suffix] = tau.mean.tolist()
-        out["tau_sem" + suffix] = tau.sem.tolist()
-        out["tau_n" + suffix] = tau.n.tolist()
-        at = {str(t): rs.spread([r["tau_at_tw" + suffix][str(t)] for r in rows])
-              for t in TW_COMPARE}
-        for part in ("mean", "sem", "n"):
-            out[f"tau_at_tw{suffix}_{part}"] = {t: getattr(s, part) for t, s in at.items()}
-        values.update({f"tau_at_tw{suffix}[{t}]": [r["tau_at_tw" + suffix][str(t)]
-                                                     for r in rows] for t in TW_COMPARE})
+    tau = tau_common([fit_values(f)["tau"] for f in fits if f is not None])
+    out["tau_t_w"] = tau.x.tolist()
+    out["tau_mean"] = tau.mean.tolist()
+    out["tau_sem"] = tau.sem.tolist()
+    out["tau_n"] = tau.n.tolist()
+    at = {str(t): rs.spread([r["tau_at_tw"][str(t)] for r in rows]) for t in TW_COMPARE}
+    for part in ("mean", "sem", "n"):
+        out[f"tau_at_tw_{part}"] = {t: getattr(s, part) for t, s in at.items()}
+    values.update({f"tau_at_tw[{t}]": [r["tau_at_tw"][str(t)] for r in rows]
+                   for t in TW_COMPARE})
     out["missing"] = rs.missing(values)
     return out
 
@@ -212,15 +209,12 @@ def figures(fig_dir: Path, runs: list[ReplicaRun], fits: list[dict[str, Any] | N
     written.append(figs.yield_fraction(
         [(f"replica {r.replica}", r.F_t_w, r.F) for r in runs], F, fig_dir / FIGURES[0],
         title=f"{len(runs)} packs, probing stage {out.get('stage')!r}"))
-    panels = []
-    for suffix, title in (("", "raw DEM"), ("_hertz", "Hertz-rescaled")):
-        packs = [(f"replica {r['replica']}", np.asarray(v["t_w"], float),
-                  np.asarray(v["tau"], float))
-                 for r, f in zip(out["members"], fits, strict=True) if f is not None
-                 for v in [fit_values(f)["tau" + suffix]] if v.get("t_w")]
-        tabs = [fit_values(f)["tau" + suffix] for f in fits if f is not None]
-        panels.append((title, packs, tau_common(tabs)))
-    written.append(figs.tau_vs_tw(panels, fig_dir / FIGURES[1]))
+    packs = [(f"replica {r['replica']}", np.asarray(v["t_w"], float),
+              np.asarray(v["tau"], float))
+             for r, f in zip(out["members"], fits, strict=True) if f is not None
+             for v in [fit_values(f)["tau"]] if v.get("t_w")]
+    tabs = [fit_values(f)["tau"] for f in fits if f is not None]
+    written.append(figs.tau_vs_tw([("DEM", packs, tau_common(tabs))], fig_dir / FIGURES[1]))
     curves = [r for r in runs if r.phi.size]
     if curves:
         phi = rs.curve_spread([r.phi_n for r in curves], [r.phi for r in curves])

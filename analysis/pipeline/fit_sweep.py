@@ -3,10 +3,10 @@
 The paper's Fig. 3 is tau(t_w) at several packing fractions phi_s, each prepared by its own
 compaction. A protocol that sweeps the number of strong taps (``fig3-aging``) runs one
 directory per value; this module fits each of them as ``taplab fit RUN`` does, then writes
-``SWEEP/fit.json`` (one row per member: phi_s, alpha, beta with intervals, raw and
-Hertz-rescaled, and the trap model's x) and the figures ``SWEEP/figures/fit_tau_tw.png``,
-``fit_tau_tw_hertz.png`` (Fig. 3), ``fit_compaction.png`` (Fig. 1) and ``fit_exponents.png``
-(alpha and beta against phi_s, with the experiment's values).
+``SWEEP/fit.json`` (one row per member: phi_s, alpha, beta with intervals, tau at common
+waiting times and the trap model's x) and the figures ``SWEEP/figures/fit_tau_tw.png``
+(Fig. 3), ``fit_compaction.png`` (Fig. 1) and ``fit_exponents.png`` (alpha and beta against
+phi_s, with the experiment's values).
 """
 
 from __future__ import annotations
@@ -102,38 +102,34 @@ def describe_sweep(out: dict) -> list[str]:
              + f" -> {Path(out['sweep']) / FIT_JSON}"]
     for r in rows:
         lines.append(f"  {r['label']}: phi_s = {fmt(r['phi_s'], 4)}, "
-                     f"beta = {fmt(r['beta'])} (Hertz-rescaled {fmt(r['beta_hertz'])}), "
-                     f"alpha = {fmt(r['alpha'])} ({fmt(r['alpha_hertz'])}), "
-                     f"x = {fmt(r['dsigma_over_sigma0'])}, Hertz-rescaled tau at t_w = "
-                     + ", ".join(f"{k}: {fmt(v)}" for k, v in r["tau_at_tw_hertz"].items()))
+                     f"beta = {fmt(r['beta'])}, alpha = {fmt(r['alpha'])}, "
+                     f"x = {fmt(r['dsigma_over_sigma0'])}, tau at t_w = "
+                     + ", ".join(f"{k}: {fmt(v)}" for k, v in r["tau_at_tw"].items()))
     return lines
 
 
 def member_row(member: Path, label: str, fit: dict) -> dict:
     """The row of ``SWEEP/fit.json`` of one member from its own fit (as :func:`fit_run` returns).
 
-    phi_s, alpha and beta with their 95 % intervals (raw and Hertz-rescaled), how many tau
-    were measured and how many lie beyond the longest lag, tau at :data:`TW_COMPARE`, and the
-    trap model's x.
+    phi_s, alpha and beta with their 95 % intervals, how many tau were measured and how many
+    lie beyond the longest lag, tau at :data:`TW_COMPARE`, and the trap model's x.
     """
-    hz = fit.get("hertz_rescaled", {})
     trap = fit.get("trap_model", {})
     row = {"run": str(member), "label": label, "phi_s": fit.get("phi_s"),
            "n_rest_states": fit.get("n_rest_states"),
            "dsigma_over_sigma0": trap.get("dsigma_over_sigma0"),
            "dsigma_over_sigma0_ci95": trap.get("dsigma_over_sigma0_ci95")}
-    for suffix, block in (("", fit), ("_hertz", hz)):
-        for key in ("alpha", "beta"):
-            b = block.get(key) or {}
-            row[key + suffix] = b.get("value")
-            row[f"{key}{suffix}_ci95"] = b.get("ci95")
-        tab = block.get("tau", {})
-        row["n_tau" + suffix] = len(tab.get("t_w", []))
-        row["n_tau_beyond_longest_lag" + suffix] = sum(
-            1 for tau, lag in zip(tab.get("tau", []), tab.get("max_lag", []), strict=False)
-            if tau > lag)
-        # tau at common waiting times: the paper finds tau(t_w) "rather insensitive to phi_s"
-        row["tau_at_tw" + suffix] = {str(t): tau_at(tab, t) for t in TW_COMPARE}
+    for key in ("alpha", "beta"):
+        b = fit.get(key) or {}
+        row[key] = b.get("value")
+        row[f"{key}_ci95"] = b.get("ci95")
+    tab = fit.get("tau", {})
+    row["n_tau"] = len(tab.get("t_w", []))
+    row["n_tau_beyond_longest_lag"] = sum(
+        1 for tau, lag in zip(tab.get("tau", []), tab.get("max_lag", []), strict=False)
+        if tau > lag)
+    # tau at common waiting times: the paper finds tau(t_w) "rather insensitive to phi_s"
+    row["tau_at_tw"] = {str(t): tau_at(tab, t) for t in TW_COMPARE}
     return row
 
 
@@ -153,13 +149,10 @@ def _figures(root: Path, members: list[Path], fits: list[dict], rows: list[dict]
     fig_dir = root / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, pick in (("fit_tau_tw.png", lambda f: f),
-                       ("fit_tau_tw_hertz.png", lambda f: f.get("hertz_rescaled"))):
-        curves = [tau_curve(pick(f), f"{r['label']}, $\\phi_s$ = {fmt(r['phi_s'], 3)}")
-                  for f, r in zip(fits, rows, strict=True)
-                  if pick(f) and "tau" in pick(f)]
-        if any(t > 0 for c in curves for t in c["t_w"]):
-            written.append(fit_figures.tau_vs_tw(curves, fig_dir / name))
+    curves = [tau_curve(f, f"{r['label']}, $\\phi_s$ = {fmt(r['phi_s'], 3)}")
+              for f, r in zip(fits, rows, strict=True) if "tau" in f]
+    if any(t > 0 for c in curves for t in c["t_w"]):
+        written.append(fit_figures.tau_vs_tw(curves, fig_dir / "fit_tau_tw.png"))
     comp = [c for m, r in zip(members, rows, strict=True)
             if (c := compaction_curve_of(m, r["label"])) is not None]
     if comp:

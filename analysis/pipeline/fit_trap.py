@@ -38,17 +38,16 @@ class TrapComparison:
 
 
 def tau_vs_F(out: dict, contacts: DEMContacts) -> dict:
-    """tau against 1/F, on the raw analysis or, if its tau is not measured, the rescaled one.
+    """tau against 1/F, with the tau(t_w) of the run's aging analysis.
 
-    ``out`` is the fit.json content so far (its ``tau`` and ``hertz_rescaled`` blocks).
+    ``out`` is the fit.json content so far (its ``tau`` block). With fewer than three
+    measured tau at t_w > 0 the check raises the InputError that names the count.
     """
-    for key, block in (("raw", out), ("hertz_rescaled", out.get("hertz_rescaled", {}))):
-        tab = block.get("tau", {})
-        if sum(1 for t in tab.get("t_w", []) if t > 0) >= 3:
-            r = model_compare.check_tau_tracks_inverse_F(tab["t_w"], tab["tau"],
-                                                          tab["tau_err"], contacts.tw,
-                                                          contacts.F)
-            return {"tau_from": key, **r}
+    tab = out.get("tau", {})
+    if sum(1 for t in tab.get("t_w", []) if t > 0) >= 3:
+        return model_compare.check_tau_tracks_inverse_F(tab["t_w"], tab["tau"],
+                                                         tab["tau_err"], contacts.tw,
+                                                         contacts.F)
     return model_compare.check_tau_tracks_inverse_F([], [], [], contacts.tw, contacts.F)
 
 

@@ -5,8 +5,7 @@ fraction of every tap of the probing stage as ``taplab analyze`` wrote it into
 ``summary.json`` (``sliding_fraction``, read, never recomputed here, so that the aggregate
 follows whatever definition the analysis uses), phi_s where the probing starts, and the
 compaction curve phi(n). From the run's ``fit.json`` (as :func:`~taplab.analysis.pipeline.fit.
-fit_run` returns it): alpha, beta and tau(t_w), raw and Hertz-rescaled, and the trap model's
-x = dsigma / (mu sigma0).
+fit_run` returns it): alpha, beta and tau(t_w), and the trap model's x = dsigma / (mu sigma0).
 """
 
 from __future__ import annotations
@@ -30,8 +29,6 @@ SCALARS: tuple[tuple[str, str], ...] = (
     ("phi_s", "packing fraction when the probing (gentle) stage starts"),
     ("alpha", "stretching exponent of g(t_w, t), weighted mean over t_w"),
     ("beta", "aging exponent, tau ~ t_w^beta"),
-    ("alpha_hertz", "alpha of the Hertz-rescaled displacements"),
-    ("beta_hertz", "beta of the Hertz-rescaled displacements"),
     ("x", "trap model's dsigma / (mu sigma0), fitted to the DEM's F(t_w)"),
 )
 
@@ -147,16 +144,11 @@ def fit_values(fit: dict[str, Any] | None) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``alpha``, ``beta``, ``alpha_hertz``, ``beta_hertz``, ``x`` and the tau tables
-        ``tau`` and ``tau_hertz`` (``{"t_w": [...], "tau": [...]}``).
+        ``alpha``, ``beta``, ``x`` and the tau table ``tau`` (``{"t_w": [...], "tau": [...]}``).
     """
     fit = fit or {}
-    hz = fit.get("hertz_rescaled") or {}
-    out: dict[str, Any] = {}
-    for suffix, block in (("", fit), ("_hertz", hz)):
-        for key in ("alpha", "beta"):
-            out[key + suffix] = (block.get(key) or {}).get("value")
-        out["tau" + suffix] = block.get("tau") or {}
+    out: dict[str, Any] = {key: (fit.get(key) or {}).get("value") for key in ("alpha", "beta")}
+    out["tau"] = fit.get("tau") or {}
     out["x"] = (fit.get("trap_model") or {}).get("dsigma_over_sigma0")
     return out
 
@@ -172,10 +164,9 @@ def member_row(run: ReplicaRun | None, fit: dict[str, Any] | None, replica: int,
         "n_F": int(run.F.size) if run else 0, "F_avg": run.F_avg if run else None,
         "phi_s": run.phi_s if run else None,
     }
-    for key in ("alpha", "beta", "alpha_hertz", "beta_hertz", "x"):
+    for key in ("alpha", "beta", "x"):
         row[key] = v[key]
-    for suffix in ("", "_hertz"):
-        row["tau_at_tw" + suffix] = {str(t): tau_at(v["tau" + suffix], t) for t in TW_COMPARE}
+    row["tau_at_tw"] = {str(t): tau_at(v["tau"], t) for t in TW_COMPARE}
     if message:
         row["message"] = message
     return row

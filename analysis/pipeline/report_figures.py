@@ -15,6 +15,11 @@ from pathlib import Path
 #: Subfolder of ``RUN/figures`` holding the rendered scenes (``taplab render``).
 SCENES_DIR = "scenes"
 
+#: Figures that earlier versions of ``taplab fit`` drew with the displacements multiplied by
+#: (E/E_real)^(2/3), a reading since dropped (docs/aging-analysis.md). Left in an older run
+#: directory, they are not shown (their names would otherwise take the raw figures' captions).
+DROPPED = ("fit_g_tw_hertz.png", "fit_tau_tw_hertz.png")
+
 
 @dataclass(frozen=True)
 class Group:
@@ -69,10 +74,7 @@ KNOWN: tuple[tuple[str, str], ...] = (
     ("report_compaction_overview", "packing fraction against tap number from summary.json, "
                                    "one colour per stage (drawn by the report: no fitted "
                                    "compaction figure yet)"),
-    ("fit_g_tw_hertz", "g(t_w, t) with the displacements rescaled to glass stiffness "
-                       "(Hertz, E/E_real)"),
     ("fit_g_tw", "g(t_w, t) against t for a few t_w, with the stretched-exponential fits"),
-    ("fit_tau_tw_hertz", "τ(t_w) with the displacements rescaled to glass stiffness"),
     ("fit_tau_tw", "τ(t_w) on log-log axes with the power law τ ~ t_w^β"),
     ("fit_exponents", "α and β against φ_s, with the experiment's values"),
     ("contacts_yield_fraction", "F per tap on log-log axes: the paper's aging is F decaying "
@@ -182,13 +184,16 @@ def sort_key(fig: Figure) -> tuple[int, int, str]:
 
 
 def find_figures(figures_dir: Path) -> list[Figure]:
-    """Every PNG under ``figures_dir`` (any depth), read, encoded and in page order."""
+    """Every PNG under ``figures_dir`` (any depth) but :data:`DROPPED`, read, encoded and in
+    page order."""
     if not figures_dir.is_dir():
         return []
     figs = []
     for png in sorted(figures_dir.rglob("*.png")):
         if png.name.startswith("."):
             continue  # temporary files of an atomic write in progress
+        if png.name in DROPPED:
+            continue
         rel = png.relative_to(figures_dir)
         data = base64.b64encode(png.read_bytes()).decode("ascii")
         figs.append(Figure(rel, caption_of(rel), classify(rel), data))

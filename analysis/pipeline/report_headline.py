@@ -136,7 +136,7 @@ def _exponent_row(src: Sources, key: str, quantity: str, paper: str, model: str,
 
 
 def exponent_rows(src: Sources) -> list[Row]:
-    """alpha and beta, raw and (when fitted) with Hertz-rescaled displacements."""
+    """alpha and beta of the run's aging analysis, beside the paper's and the model's."""
     expo = get(src.fit, "trap_model", "model_exponents") or {}
     rng = expo.get("alpha_range")
     m_alpha = ""
@@ -147,19 +147,10 @@ def exponent_rows(src: Sources) -> list[Row]:
         m_alpha += " at this run's x"
     m_beta = MODEL_BETA + (f"; at this run's x: {interval(expo['beta'], expo.get('beta_ci95'))}"
                            if is_number(expo.get("beta")) else "")
-    rows = [_exponent_row(src, "alpha", "α, stretching exponent of g(t_w, t)", PAPER_ALPHA,
+    return [_exponent_row(src, "alpha", "α, stretching exponent of g(t_w, t)", PAPER_ALPHA,
                           m_alpha, src.fit.get("alpha")),
             _exponent_row(src, "beta", "β, τ ~ t_w^β", PAPER_BETA, m_beta,
                           src.fit.get("beta"))]
-    hz = src.fit.get("hertz_rescaled")
-    if (isinstance(hz, Mapping) and ("alpha" in hz or "beta" in hz)) or any(
-            aggregated(src.fit, k) for k in ("alpha_hertz", "beta_hertz")):
-        hz = hz if isinstance(hz, Mapping) else {}
-        for key, label in (("alpha", "α"), ("beta", "β")):
-            rows.append(_exponent_row(src, key + "_hertz",
-                                      f"{label}, displacements rescaled to glass stiffness",
-                                      "", "", hz.get(key)))
-    return rows
 
 
 def tau_rows(src: Sources) -> list[Row]:
@@ -305,7 +296,8 @@ def condition_rows(src: Sources, stage: str | None) -> list[Row]:
         text = si(e, "Pa") + (f" (real {si(e_real, 'Pa')}, softened "
                               f"{e_real / e:,.0f} ×)" if is_number(e_real) and e > 0 else "")
         rows.append(Row("Young's modulus E of the beads", text, PAPER_E,
-                        why="displacements scale as E^(-2/3) (Hertz)"))
+                        why="contact overlaps scale as E^(-2/3) (Hertz); the displacement "
+                            "per gentle tap does not (docs/aging-analysis.md)"))
     if is_number(vib.get("cycles")):
         text = f"{vib['cycles']} at {si(vib.get('frequency_hz'), 'Hz')}"
         if vib.get("waveform"):

@@ -160,8 +160,6 @@ AGGREGATE_NAMES: dict[str, tuple[str, ...]] = {
     "F": ("F", "F_avg", "sliding_fraction"),
     "alpha": ("alpha",),
     "beta": ("beta",),
-    "alpha_hertz": ("alpha_hertz",),
-    "beta_hertz": ("beta_hertz",),
     "x": ("x", "dsigma_over_sigma0"),
     "phi_s": ("phi_s",),
     "tau": ("tau_at_tw",),
@@ -169,12 +167,22 @@ AGGREGATE_NAMES: dict[str, tuple[str, ...]] = {
 }
 
 
+#: Suffix of the numbers that earlier versions of ``taplab fit`` wrote for displacements
+#: multiplied by (E/E_real)^(2/3), a reading since dropped (docs/aging-analysis.md): an older
+#: fit.json may still hold them; the report leaves them out.
+DROPPED_SUFFIX = "_hertz"
+
+
 def other_aggregates(fit: Mapping[str, Any]) -> RowGroup | None:
-    """Rows for the numbers ``K_mean`` of ``fit`` that no headline row shows."""
+    """Rows for the numbers ``K_mean`` of ``fit`` that no headline row shows.
+
+    Those of a dropped reading (:data:`DROPPED_SUFFIX`) are left out.
+    """
     used = {n for names in AGGREGATE_NAMES.values() for n in names}
-    rows = [Row(key[: -len("_mean")], aggregated(fit, key[: -len("_mean")]) or "")
-            for key in fit if key.endswith("_mean") and key[: -len("_mean")] not in used
-            and is_number(fit[key])]
+    rows = [Row(name, aggregated(fit, name) or "")
+            for key in fit if key.endswith("_mean")
+            and (name := key[: -len("_mean")]) not in used
+            and not name.endswith(DROPPED_SUFFIX) and is_number(fit[key])]
     return RowGroup("Other numbers averaged over the runs", rows) if rows else None
 
 

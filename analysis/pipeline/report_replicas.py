@@ -91,11 +91,10 @@ def _fit_sections(fit: dict[str, Any]) -> list[tuple[str, str]]:
     miss = fit.get("missing", {})
     rows = [(name, what, fit.get(f"{name}_mean"), fit.get(f"{name}_sem"),
              fit.get(f"{name}_n"), miss.get(name, 0)) for name, what in SCALARS]
-    for suffix, what in (("", "tau [taps]"), ("_hertz", "tau, Hertz-rescaled [taps]")):
-        for t, mean in (fit.get(f"tau_at_tw{suffix}_mean") or {}).items():
-            rows.append((f"tau_at_tw{suffix}[{t}]", f"{what} at t_w = {t}", mean,
-                         fit[f"tau_at_tw{suffix}_sem"][t], fit[f"tau_at_tw{suffix}_n"][t],
-                         miss.get(f"tau_at_tw{suffix}[{t}]", 0)))
+    for t, mean in (fit.get("tau_at_tw_mean") or {}).items():
+        rows.append((f"tau_at_tw[{t}]", f"tau [taps] at t_w = {t}", mean,
+                     fit["tau_at_tw_sem"][t], fit["tau_at_tw_n"][t],
+                     miss.get(f"tau_at_tw[{t}]", 0)))
     numbers = (f"<p>Over {_fmt(n)} packs: mean and pack-to-pack standard error "
                "(std(ddof=1)/sqrt(n) over the n packs with a value; a pack without one is "
                f"left out and counted). Probing stage <code>{html.escape(str(fit.get('stage')))}"
@@ -108,7 +107,7 @@ def _fit_sections(fit: dict[str, Any]) -> list[tuple[str, str]]:
                list(zip(fit.get("F_t_w", []), fit.get("F_mean", []), fit.get("F_sem", []),
                         fit.get("F_n", []), strict=False)))
     keys = ("replica", "seed", "status", "n_particles", "n_F", "F_avg", "phi_s", "alpha",
-            "beta", "alpha_hertz", "beta_hertz", "x", "fitted")
+            "beta", "x", "fitted")
     members = _table(keys, [[m.get(k) for k in keys] for m in fit.get("members", [])])
     return [("Pack-to-pack numbers", numbers),
             ("Yield fraction per gentle tap (summary.json sliding_fraction)", F),

@@ -90,8 +90,6 @@ COLUMNS: tuple[tuple[str, str, str | None], ...] = (
     ("β [95 %]", "beta", "beta_ci95"),
     *((f"τ(t_w = {tw})", f"tau_at_tw.{tw}", None) for tw in TW_COMPARE),
     ("x [95 %]", "dsigma_over_sigma0|x", "dsigma_over_sigma0_ci95"),
-    ("α, Hertz", "alpha_hertz", "alpha_hertz_ci95"),
-    ("β, Hertz", "beta_hertz", "beta_hertz_ci95"),
 )
 #: The paper's values under the columns (in short: the headline of a run has them in full).
 PAPER_ROW = {"phi_s": "several, above 0.64", "alpha": "≈ 0.8 ± 0.2, whatever φ_s",
@@ -118,24 +116,19 @@ def _cell(row: Mapping[str, Any], key: str, ci: str | None) -> str:
 
 def members_table(rows: Sequence[Mapping[str, Any]], not_fitted: Sequence[Mapping[str, Any]],
                   links: Mapping[str, str]) -> str:
-    """The rows of a sweep's fit.json as a table (scrolling in its box), the paper's last.
-
-    The Hertz-rescaled columns are left out when no member has a value there.
-    """
-    columns = [c for c in COLUMNS if not c[1].endswith("_hertz")
-               or any(_value(r, c[1]) is not None for r in rows)]
-    heads = "".join(f"<th>{html.escape(h)}</th>" for h, _, _ in columns)
+    """The rows of a sweep's fit.json as a table (scrolling in its box), the paper's last."""
+    heads = "".join(f"<th>{html.escape(h)}</th>" for h, _, _ in COLUMNS)
     body = []
     for r in rows:
         label = str(r.get("label"))
-        cells = "".join(f"<td>{html.escape(_cell(r, k, ci))}</td>" for _, k, ci in columns)
+        cells = "".join(f"<td>{html.escape(_cell(r, k, ci))}</td>" for _, k, ci in COLUMNS)
         body.append(f"<tr><td>{links.get(label, html.escape(label))}</td>{cells}</tr>")
     for r in not_fitted:
         label = str(r.get("label"))
         body.append(f"<tr><td>{links.get(label, html.escape(label))}</td>"
-                    f'<td class="missing" colspan="{len(columns)}">not fitted: '
+                    f'<td class="missing" colspan="{len(COLUMNS)}">not fitted: '
                     f"{html.escape(str(r.get('message', '')))}</td></tr>")
-    paper = "".join(f"<td>{html.escape(PAPER_ROW.get(k, ''))}</td>" for _, k, _ in columns)
+    paper = "".join(f"<td>{html.escape(PAPER_ROW.get(k, ''))}</td>" for _, k, _ in COLUMNS)
     body.append(f'<tr class="paper"><td>paper (experiment)</td>{paper}</tr>')
     return scroll(f'<table class="records members"><thead><tr><th>member</th>{heads}</tr>'
                   f"</thead><tbody>{''.join(body)}</tbody></table>")
