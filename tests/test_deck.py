@@ -48,8 +48,11 @@ def _gentle(proto) -> int:
 
 def test_tap_segment_runs_whole_periods_with_the_derived_step():
     proto = protocol.read("default")
-    dt, n = proto.scene.timestep()
-    text = deck.render_taps(proto, _gentle(proto), 11, 20, "../x/end.restart", [15], [15])
+    # the gentle stage runs at its own modulus (100 MPa), hence its own step
+    gentle = _gentle(proto)
+    dt, n = proto.scene.timestep(protocol.stage_modulus(proto, gentle))
+    assert dt < proto.scene.timestep()[0]
+    text = deck.render_taps(proto, gentle, 11, 20, "../x/end.restart", [15], [15])
     # the deck writes numbers with 15 significant digits
     assert re.search(rf"^timestep\s+{re.escape(f'{dt:.15g}')}$", text, re.M)
     assert f"run {n} post no" in text
