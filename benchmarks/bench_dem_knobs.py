@@ -94,6 +94,11 @@ def run_knob(work: Path, pack: int, label: str, window: float, gentle: int) -> P
     return out
 
 
+def _complete(run: Path) -> bool:
+    summary = run / "summary.json"
+    return summary.is_file() and json.loads(summary.read_text()).get("status") == "complete"
+
+
 def ks_distance(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """Two-sample KS distance and its 95 % critical value (a lower bound: the contacts of
     successive states are correlated)."""
@@ -119,6 +124,8 @@ def main() -> None:
     ap.add_argument("--gentle", type=int, default=refpack.GENTLE)
     ap.add_argument("--knobs", default=",".join(KNOBS), help="comma-separated labels")
     ap.add_argument("--run-only", action="store_true")
+    ap.add_argument("--collect", action="store_true",
+                    help="run nothing: tabulate the complete runs already in --work")
     args = ap.parse_args()
     os.environ.setdefault("TAPLAB_CACHE", str(args.work / "cache"))
     labels = [k for k in args.knobs.split(",") if k]
@@ -133,10 +140,14 @@ def main() -> None:
                              f"{args.packs} first")
         for e in E_ROWS:
             d = args.work / f"pack{pack}" / f"E{e:.0e}"
-            if (d / "summary.json").is_file() and json.loads(
-                    (d / "summary.json").read_text()).get("status") == "complete":
+            if _complete(d):
                 dirs.setdefault(f"E={e:g}", {})[pack] = d
         for label in labels:
+            if args.collect:
+                d = args.work / "knobs" / f"pack{pack}" / label.replace("/", "-")
+                if _complete(d):
+                    dirs.setdefault(label, {})[pack] = d
+                continue
             dirs.setdefault(label, {})[pack] = run_knob(args.work, pack, label, args.window,
                                                         args.gentle)
     if args.run_only:
