@@ -10,18 +10,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from taplab.analysis.figures.canvas import pyplot, save
 
 #: Mueth, Jaeger & Nagel, PRE 57, 3164 (1998): P(f) = a (1 - b e^{-f^2}) e^{-beta f}.
 MUETH = {"a": 3.0, "b": 0.75, "beta": 1.5}
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def mueth(f: np.ndarray) -> np.ndarray:
@@ -36,7 +30,7 @@ def force_distributions(path: str | Path, curves: Sequence[tuple[str, object]],
 
     ``curves`` is a list of (label, :class:`taplab.analysis.contacts.RestStateStats`).
     """
-    plt = _plt()
+    plt = pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
     for label, st in curves:
         h = st.fn_linear
@@ -64,12 +58,12 @@ def force_distributions(path: str | Path, curves: Sequence[tuple[str, object]],
     a2.set_title("normal forces, logarithmic bins")
     a1.legend(fontsize=7)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path, dpi=110, tight=False)
 
 
 def mobilisation(path: str | Path, spring: np.ndarray, raw: np.ndarray) -> Path:
     """Histogram of k_t|history|/(mu F_n) against the raw |F_t|/(mu F_n), with the limit."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     bins = np.linspace(0, 1.5, 61)
     ax.hist(np.asarray(spring)[np.isfinite(spring)], bins=bins, histtype="step", lw=1.5,
@@ -83,13 +77,13 @@ def mobilisation(path: str | Path, spring: np.ndarray, raw: np.ndarray) -> Path:
     ax.set_title("distance to the Coulomb limit")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path, dpi=110, tight=False)
 
 
 def joint(path: str | Path, edges: tuple[np.ndarray, np.ndarray], density: np.ndarray,
           friction: float, title: str = r"$P(\sigma_n, \sigma_t)$") -> Path:
     """Joint density of (sigma_n, sigma_t) / <sigma_n> with the Coulomb line."""
-    plt = _plt()
+    plt = pyplot()
     from matplotlib.colors import LogNorm
 
     fig, ax = plt.subplots(figsize=(5.5, 4.5))
@@ -106,12 +100,12 @@ def joint(path: str | Path, edges: tuple[np.ndarray, np.ndarray], density: np.nd
     ax.set_title(title)
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path, dpi=110, tight=False)
 
 
 def omega_y(path: str | Path, results: Sequence[tuple[str, object]]) -> Path:
     """Measured omega_y(depth) per tap amplitude with binomial intervals and the exp fit."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4.2))
     floor = 1.0
     for label, om in results:
@@ -140,7 +134,7 @@ def omega_y(path: str | Path, results: Sequence[tuple[str, object]]) -> Path:
     ax.set_title("yield probability against trap depth (paper: exponential)")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path, dpi=110, tight=False)
 
 
 def yield_fraction(path: str | Path, tap: np.ndarray, fraction: np.ndarray,
@@ -149,7 +143,7 @@ def yield_fraction(path: str | Path, tap: np.ndarray, fraction: np.ndarray,
 
     ``created`` (contacts a tap created, over the contacts after it) is drawn dashed if given.
     """
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4.2))
     tap = np.asarray(tap, float)
     fraction = np.asarray(fraction, float)
@@ -176,12 +170,12 @@ def yield_fraction(path: str | Path, tap: np.ndarray, fraction: np.ndarray,
     if stage is not None:
         ax.legend(fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path, dpi=110, tight=False)
 
 
 def renewed(path: str | Path, rej: dict, label: str = "") -> Path:
     """Normal-force density and tangential ratio of renewed contacts against the paper's P_rej."""
-    plt = _plt()
+    plt = pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
     en = rej["edges_n"]
     c = 0.5 * (en[1:] + en[:-1])
@@ -201,13 +195,13 @@ def renewed(path: str | Path, rej: dict, label: str = "") -> Path:
     a2.legend(fontsize=8)
     fig.suptitle(f"freshly renewed contacts (n = {int(rej['n'])})")
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path, dpi=110, tight=False)
 
 
 def network_series(path: str | Path, tap: np.ndarray, coordination: np.ndarray,
                    coordination_nr: np.ndarray, at_limit: np.ndarray) -> Path:
     """Coordination number and fraction at the Coulomb limit against the tap number."""
-    plt = _plt()
+    plt = pyplot()
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
     t = np.maximum(np.asarray(tap, float), 0.5)
     a1.plot(t, coordination, "o-", ms=3, label="all particles")
@@ -221,17 +215,9 @@ def network_series(path: str | Path, tap: np.ndarray, coordination: np.ndarray,
     a2.set_xlabel("tap (0 drawn at 0.5) [1]")
     a2.set_ylabel("fraction of contacts at the Coulomb limit [1]")
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path, dpi=110, tight=False)
 
 
-def _save(fig, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-    return path
 
 
 def slip_distribution(path: str | Path, edges: np.ndarray, hist: dict, stage: np.ndarray,
@@ -242,7 +228,7 @@ def slip_distribution(path: str | Path, edges: np.ndarray, hist: dict, stage: np
     a null tap's curve lies far below a gentle tap's wherever the slips are the drive's.
     The vertical lines are the absolute thresholds of ``sliding_fraction_by_slip_m``.
     """
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4.2))
     counts = np.asarray(hist["counts"], float)
     above_each = (np.cumsum(counts[:, ::-1], axis=1)[:, ::-1] + hist["above"][:, None]
@@ -263,4 +249,4 @@ def slip_distribution(path: str | Path, edges: np.ndarray, hist: dict, stage: np
     ax.set_title("what counts as a yield: slips of the contacts, per stage", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path, dpi=110, tight=False)

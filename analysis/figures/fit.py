@@ -11,29 +11,16 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from taplab.analysis.figures.canvas import pyplot, save
 from taplab.analysis.fits import stretched_exponential
 from taplab.analysis.model_compare import smoothed_F, wilson_interval
-from taplab.workflow.store import atomic_path
 
 PAPER_ALPHA = 0.8
 PAPER_BETA = 1.2
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
-def _save(fig, path: Path) -> Path:
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=130, format="png", bbox_inches="tight")
-    _plt().close(fig)
-    return path
 
 
 def correlation_functions(res, path: Path, n_curves: int = 3) -> Path:
@@ -45,7 +32,7 @@ def correlation_functions(res, path: Path, n_curves: int = 3) -> Path:
         :class:`taplab.analysis.aging.AgingResult`.
     """
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4))
     # Waiting times with a successful fit first (Fig. 2 shows measured decays), spread over
     # their range; only when there are none, the first measured curves.
@@ -71,7 +58,7 @@ def correlation_functions(res, path: Path, n_curves: int = 3) -> Path:
     ax.set_title(f"Synthetic MSDWS, L/l* = {res.optics.L_over_lstar:g}, "
                  f"$\\lambda$ = {res.optics.wavelength * 1e9:.0f} nm")
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def tau_vs_tw(curves: Sequence[dict], path: Path) -> Path:
@@ -83,7 +70,7 @@ def tau_vs_tw(curves: Sequence[dict], path: Path) -> Path:
         One dict per run: ``t_w``, ``tau``, ``tau_err``, ``label`` and optional ``beta``,
         ``ln_A`` of its power law.
     """
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4))
     all_tw = []
     for i, c in enumerate(curves):
@@ -118,7 +105,7 @@ def tau_vs_tw(curves: Sequence[dict], path: Path) -> Path:
     ax.set_yscale("log")
     ax.set_xlabel("$t_w$ [gentle taps]")
     ax.set_ylabel(r"$\tau$ [taps]")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def compaction(curves: Sequence[dict], path: Path) -> Path:
@@ -132,7 +119,7 @@ def compaction(curves: Sequence[dict], path: Path) -> Path:
         FitResult, "stretched": FitResult}``, drawn over the taps they were fitted on,
         ``n_fit``).
     """
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4))
     for i, c in enumerate(curves):
         n, phi = np.asarray(c["n"], float), np.asarray(c["phi"], float)
@@ -155,7 +142,7 @@ def compaction(curves: Sequence[dict], path: Path) -> Path:
     ax.set_xlabel("taps $n$ (dotted: first gentle tap)")
     ax.set_ylabel(r"packing fraction $\phi$ [1]")
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def model_comparison(contacts, scores: Sequence, path: Path, exp_fit: dict | None = None,
@@ -174,7 +161,7 @@ def model_comparison(contacts, scores: Sequence, path: Path, exp_fit: dict | Non
         ``{t_w: density on contacts.force_edges}`` from the model, if available.
     """
 
-    plt = _plt()
+    plt = pyplot()
     has_forces = contacts.force_counts is not None and contacts.force_edges is not None
     has_depths = contacts.has_depths
     ncol = 1 + has_depths + has_forces
@@ -203,7 +190,7 @@ def model_comparison(contacts, scores: Sequence, path: Path, exp_fit: dict | Non
     if has_forces:
         _force_panel(plt, axes.pop(0), contacts, force_models)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def _omega_panel(ax, contacts, exp_fit):
@@ -263,7 +250,7 @@ def exponents_vs_phi(rows: Sequence[dict], path: Path) -> Path:
         are skipped. A row of a replica set holds means and their ``*_sem`` instead
         (``phi_s_sem`` too): its error bars are then ± one standard error over packs.
     """
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), sharex=True)
     for ax, key, paper, band in ((axes[0], "alpha", PAPER_ALPHA, 0.2),
                                  (axes[1], "beta", PAPER_BETA, 0.2)):
@@ -283,7 +270,7 @@ def exponents_vs_phi(rows: Sequence[dict], path: Path) -> Path:
     axes[0].set_title(r"stretching: $g = e^{-(t/\tau)^\alpha}$", fontsize=9)
     axes[1].set_title(r"aging: $\tau \propto t_w^\beta$", fontsize=9)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def _interval(row: dict, key: str) -> tuple[float, float] | None:

@@ -12,26 +12,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from taplab.analysis.figures.canvas import pyplot, save
 from taplab.analysis.figures.fit import PAPER_BETA
 from taplab.analysis.replica_stats import CurveSpread
-from taplab.workflow.store import atomic_path
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path: Path) -> Path:
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=130, format="png", bbox_inches="tight")
-    _plt().close(fig)
-    return path
 
 
 def _band(ax, x, spread: CurveSpread, label: str, color: str = "k", positive: bool = False):
@@ -75,7 +58,7 @@ def yield_fraction(packs: Sequence[tuple[str, np.ndarray, np.ndarray]], spread: 
     spread
         Mean and sem over the packs at each ``t_w``.
     """
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4))
     _packs(ax, [(lbl, tw + 1, F) for lbl, tw, F in packs], positive=True)
     _band(ax, spread.x + 1, spread, _mean_label(len(packs)), positive=True)
@@ -89,7 +72,7 @@ def yield_fraction(packs: Sequence[tuple[str, np.ndarray, np.ndarray]], spread: 
     if title:
         ax.set_title(title, fontsize=9)
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def tau_vs_tw(panels: Sequence[tuple[str, Sequence[tuple[str, np.ndarray, np.ndarray]],
@@ -102,7 +85,7 @@ def tau_vs_tw(panels: Sequence[tuple[str, Sequence[tuple[str, np.ndarray, np.nda
         ``(title, packs, spread)``: ``packs`` holds ``(label, t_w, tau)`` of each pack as
         measured, ``spread`` the mean and sem of tau interpolated at common ``t_w``.
     """
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4), squeeze=False)
     for ax, (title, packs, spread) in zip(axes[0], panels, strict=True):
         _packs(ax, [(lbl, tw, tau) for lbl, tw, tau in packs
@@ -128,7 +111,7 @@ def tau_vs_tw(panels: Sequence[tuple[str, Sequence[tuple[str, np.ndarray, np.nda
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def compaction(packs: Sequence[tuple[str, np.ndarray, np.ndarray]], spread: CurveSpread,
@@ -144,7 +127,7 @@ def compaction(packs: Sequence[tuple[str, np.ndarray, np.ndarray]], spread: Curv
     column
         Which packing fraction is drawn (``phi_bulk``, ``phi_surface``), for the axis label.
     """
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4))
     _packs(ax, packs)
     _band(ax, spread.x, spread, _mean_label(len(packs)))
@@ -155,4 +138,4 @@ def compaction(packs: Sequence[tuple[str, np.ndarray, np.ndarray]], spread: Curv
     ax.set_xlabel("taps $n$ (dotted: first gentle tap)")
     ax.set_ylabel(f"packing fraction {column} [1]")
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save(fig, path)
