@@ -56,7 +56,8 @@ def compaction_overview(summary: Mapping[str, Any], path: Path) -> Path | None:
     ax.set_xlabel("tap number n")
     ax.set_ylabel("packing fraction φ [1]")
     ax.set_title("compaction, from summary.json (no fitted compaction figure yet)", fontsize=9)
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:  # a run may have no phi column yet
+        ax.legend(fontsize=7)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     with store.atomic_path(path) as tmp:
