@@ -29,7 +29,7 @@ probing stage (:meth:`~taplab.workflow.rundata.RunData.probing_stage`).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -145,22 +145,37 @@ def analyze_sweep(root: str | Path, options: AnalyzeOptions | None = None,
     Every member is tried; the first failure is raised once all have been (the other members
     are still worth analysing).
     """
+    out, failed = analyze_each(sweeps.members(Path(root)), options, progress)
+    if failed:
+        raise failed[0]
+    return out
+
+
+def analyze_each(runs: Iterable[Path], options: AnalyzeOptions | None = None,
+                 progress: Callable[[str], None] | None = None
+                 ) -> tuple[dict[str, dict], list[TaplabError]]:
+    """Analyse each run of ``runs``, going on past a failure.
+
+    Returns
+    -------
+    (dict, list)
+        The results by directory, and the errors of the runs that could not be analysed (the
+        caller decides when to raise: the other runs are still worth analysing).
+    """
     say = progress or (lambda _line: None)
     out: dict[str, dict] = {}
     failed: list[TaplabError] = []
-    for member in sweeps.members(Path(root)):
-        say(f"== {member}")
+    for run in runs:
+        say(f"== {run}")
         try:
-            out[str(member)] = res = analyze_run(member, options)
+            out[str(run)] = res = analyze_run(run, options)
         except TaplabError as exc:
             say(f"  not analysed: {exc}")
             failed.append(exc)
             continue
-        for line in describe(res, member):
+        for line in describe(res, run):
             say(line)
-    if failed:
-        raise failed[0]
-    return out
+    return out, failed
 
 
 def describe(out: dict, root: str | Path) -> list[str]:

@@ -13,7 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from taplab.analysis import replica_stats as rs
-from taplab.analysis.pipeline.analyze import AnalyzeOptions, analyze_run, describe
+from taplab.analysis.pipeline.analyze import AnalyzeOptions, analyze_each
 from taplab.analysis.pipeline.fit import fmt
 from taplab.analysis.pipeline.replica_data import read_run
 from taplab.workflow import replicas, sweeps
@@ -38,18 +38,7 @@ def analyze_replica_set(root: str | Path, options: AnalyzeOptions | None = None,
     dirs = replicas.runs(root)
     if not dirs:
         raise InputError("RUN", str(root), "a replica set with at least one replica run")
-    out: dict[str, dict] = {}
-    failed: list[TaplabError] = []
-    for d in dirs:
-        say(f"== {d}")
-        try:
-            out[str(d)] = res = analyze_run(d, options)
-        except TaplabError as exc:
-            say(f"  not analysed: {exc}")
-            failed.append(exc)
-            continue
-        for line in describe(res, d):
-            say(line)
+    out, failed = analyze_each(dirs, options, say)
     F = []
     for d in dirs:
         try:
