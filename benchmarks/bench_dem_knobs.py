@@ -94,11 +94,6 @@ def run_knob(work: Path, pack: int, label: str, window: float, gentle: int) -> P
     return out
 
 
-def _complete(run: Path) -> bool:
-    summary = run / "summary.json"
-    return summary.is_file() and json.loads(summary.read_text()).get("status") == "complete"
-
-
 def ks_distance(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """Two-sample KS distance and its 95 % critical value (a lower bound: the contacts of
     successive states are correlated)."""
@@ -140,12 +135,12 @@ def main() -> None:
                              f"{args.packs} first")
         for e in E_ROWS:
             d = args.work / f"pack{pack}" / f"E{e:.0e}"
-            if _complete(d):
+            if refpack.is_complete(d):
                 dirs.setdefault(f"E={e:g}", {})[pack] = d
         for label in labels:
             if args.collect:
                 d = args.work / "knobs" / f"pack{pack}" / label.replace("/", "-")
-                if _complete(d):
+                if refpack.is_complete(d):
                     dirs.setdefault(label, {})[pack] = d
                 continue
             dirs.setdefault(label, {})[pack] = run_knob(args.work, pack, label, args.window,

@@ -74,13 +74,10 @@ def collect(work: Path, moduli: list[float], replicas: int) -> list[tuple[int, f
     for k in range(replicas):
         for e in moduli:
             out = run_dir(work, k + 1, e)
-            summary = out / "summary.json"
-            status = json.loads(summary.read_text()).get("status") if summary.is_file() else None
-            if status == "complete":
+            if refpack.is_complete(out):
                 done.append((k + 1, e, out))
             else:
-                print(f"pack {k + 1}, E = {e:.3g} Pa: not complete ({status}), left out",
-                      flush=True)
+                print(f"pack {k + 1}, E = {e:.3g} Pa: not complete, left out", flush=True)
     return done
 
 

@@ -15,6 +15,7 @@ from several seeds. ``observe`` reads one analysed run into the numbers both ben
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -70,6 +71,12 @@ def inject_prefix(cache: Path, base_run: Path, proto) -> None:
     for i in range(PREFIX):
         st = proto.stages[i]
         stagecache.store(cache, proto.stage_hash(i), base_run / "stages" / f"{i:02d}-{st.kind}")
+
+
+def is_complete(run: Path) -> bool:
+    """Whether ``run`` is a finished run directory (its summary says so)."""
+    summary = run / "summary.json"
+    return summary.is_file() and json.loads(summary.read_text()).get("status") == "complete"
 
 
 def sem(x: Any) -> float:
