@@ -117,7 +117,7 @@ def test_harmonics_beyond_viblin_terms_are_refused_with_an_envelope():
 
 _VIBLIN = re.compile(r"^fix vib all move/mesh mesh cell viblin axis 0 0 1 order (\d+) "
                      r"amplitude (.*) phase (.*) period (.*)$", re.M)
-_EXPR = re.compile(r"^variable (acell|vcell) equal (.*)$", re.M)
+_EXPR = re.compile(r"^variable (acell|vcell|geff|fcell|flid) equal (.*)$", re.M)
 
 
 def _deck_phases(text: str) -> list[dict]:
@@ -129,7 +129,9 @@ def _deck_phases(text: str) -> list[dict]:
         n = int(m.group(1))
         amp, phase, period = (np.array(g.split(), float) for g in m.group(2, 3, 4))
         assert len(amp) == len(phase) == len(period) == n
-        exprs = dict(_EXPR.findall(b))
+        exprs: dict[str, str] = {}
+        for name, expr in _EXPR.findall(b):  # the phase's own (after the last: the static lid)
+            exprs.setdefault(name, expr)
         cyc = int(re.search(r'if "\$\{ncyc\} < (\d+)"', b).group(1))
         out.append({"amp": amp, "phase": phase, "omega": 2 * np.pi / period, "cycles": cyc,
                     **exprs})
@@ -144,8 +146,9 @@ def _viblin(ph: dict, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return z, v
 
 
-def _liggghts_expr(expr: str, t: np.ndarray) -> np.ndarray:
-    return eval(expr.replace("v_tt", "t"), {"sin": np.sin, "cos": np.cos, "t": t})
+def _liggghts_expr(expr: str, t: np.ndarray, nlid: float = 1.0) -> np.ndarray:
+    return eval(expr.replace(deck.PHASE_TIME, "t"),
+                {"sin": np.sin, "cos": np.cos, "t": t, "v_nlid": nlid})
 
 
 @pytest.mark.parametrize("envelope", ["ramps", "hann"])
@@ -180,7 +183,30 @@ def test_rendered_deck_moves_the_cell_from_rest_to_rest(envelope):
         dv = np.gradient(vt, h)
         a = _liggghts_expr(ph["acell"], t)
         assert np.max(np.abs(a[2:-2] - dv[2:-2])) < 1e-4 * np.max(np.abs(a))
+        _assert_forces_follow_the_cell(proto, ph, t, a, vt)
     assert abs(v_end_prev) < 1e-12 * vmax  # at rest when the tap ends
+
+
+def _assert_forces_follow_the_cell(proto, ph: dict, t: np.ndarray, a: np.ndarray,
+                                   v: np.ndarray) -> None:
+    """The comoving-fluid and overburden forces of one phase, from their own deck lines.
+
+    They hold a(t) and v(t) written out, never a reference to another variable: LIGGGHTS
+    re-parses a referenced variable at every step and rounds its value to 15 digits.
+    """
+    scene = proto.scene
+    r = scene.fluid.density_ratio(scene.beads)
+    for name in ("geff", "fcell", "flid"):
+        assert "v_" not in ph[name].replace("v_nlid", ""), (name, ph[name])
+    g = scene.gravity
+    assert np.allclose(_liggghts_expr(ph["geff"], t), g - r * a, rtol=1e-13, atol=0)
+    drag = scene.fluid.drag_coefficient(scene.beads.diameter_m)
+    assert np.allclose(_liggghts_expr(ph["fcell"], t), drag * v, rtol=1e-13,
+                       atol=1e-13 * drag * np.max(np.abs(v)))
+    lid = -float(re.sub(r"/v_nlid.*", "", ph["flid"]))
+    assert lid > 0
+    assert np.allclose(_liggghts_expr(ph["flid"], t), -lid * (1 + (1 - r) * a / g),
+                       rtol=1e-13, atol=0)
 
 
 def test_null_tap_deck_has_no_mover_and_the_same_duration():

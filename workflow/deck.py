@@ -266,11 +266,16 @@ def modulus_ramp(e_from: float, e_to: float, factor: float = RAMP_FACTOR) -> lis
     return [e_from * (e_to / e_from) ** (k / n) for k in range(1, n)] + [e_to]
 
 
+#: Time since the start of the current drive phase, as a LIGGGHTS expression: ``${s0}`` is
+#: substituted once, when the phase's variables are defined (the step the phase starts at).
+PHASE_TIME = "((step-${s0})*dt)"
+
+
 def _phase_context(ph) -> dict[str, Any]:
     """Template values of one drive phase: the viblin terms and the comoving-fluid terms."""
     series = list(zip(ph.amplitudes.tolist(), ph.omegas.tolist(), strict=True))
-    vel = _sum([(ck * wk, f"cos({_g(wk)}*v_tt)") for ck, wk in series])
-    acc = _sum([(-ck * wk * wk, f"sin({_g(wk)}*v_tt)") for ck, wk in series])
+    vel = _sum([(ck * wk, f"cos({_g(wk)}*{PHASE_TIME})") for ck, wk in series])
+    acc = _sum([(-ck * wk * wk, f"sin({_g(wk)}*{PHASE_TIME})") for ck, wk in series])
     return {"cycles": ph.cycles, "series": series, "still": ph.still, "vel_expr": vel,
             "accel_expr": acc}
 
