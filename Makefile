@@ -61,6 +61,7 @@ bench-physics: setup
 	$(BIN)/python benchmarks/bench_janssen.py --out $(PHYSICS_WORK)/janssen
 	$(BIN)/python benchmarks/bench_stiffness.py --work $(PHYSICS_WORK)/stiffness --replicas 2 --bare
 	$(BIN)/python benchmarks/bench_dem_knobs.py --work $(PHYSICS_WORK)/stiffness --packs 2
+	$(BIN)/python benchmarks/bench_overhead.py --work $(PHYSICS_WORK)/stiffness
 	$(BIN)/python benchmarks/bench_fig3.py --out $(PHYSICS_WORK)/fig3
 
 clean:
