@@ -271,3 +271,19 @@ def build(root: Path, spec: Spec | None = None) -> Synthetic:
 
 def load_summary(root: Path) -> dict:
     return json.loads((root / "summary.json").read_text())
+
+
+def log_aging_states(x: np.ndarray, tws, c: float, n_pre: int,
+                     rng: np.random.Generator) -> dict[int, np.ndarray]:
+    """Rest states of beads that age logarithmically, keyed by tap ``n_pre + t_w``.
+
+    Gaussian increments whose mean-square displacement accumulates as ``c ln(1 + t_w/1e-3)``:
+    the decorrelation time of the slab formula is then proportional to t_w (log aging).
+    """
+    states, m_prev = {}, 0.0
+    for tw in tws:
+        m = c * np.log1p(tw / 1e-3)
+        x = x + rng.normal(0.0, np.sqrt((m - m_prev) / 3), x.shape)
+        m_prev = m
+        states[n_pre + tw] = x
+    return states

@@ -5,6 +5,7 @@ from __future__ import annotations
 import h5py
 import numpy as np
 import pytest
+from synthetic_run import log_aging_states
 from taplab.analysis import aging, dws, fits
 from taplab.analysis.pipeline.fit import analyse_aging
 from taplab.workflow.errors import InputError
@@ -138,12 +139,8 @@ def test_unknown_stage_lists_the_known_ones(tmp_path):
 def _aging_member(root, n_pre, c, seed):
     """A run directory whose probe slab ages logarithmically (tau ~ t_w, see above)."""
     rng = np.random.default_rng(seed)
-    x, M_prev, states = _lattice_pack(seed=seed, n=3000), 0.0, {}
-    for tw in [0, 1, 2, 4, 8, 16, 32, 64]:
-        M = c * np.log1p(tw / 1e-3)
-        x = x + rng.normal(0.0, np.sqrt((M - M_prev) / 3), x.shape)
-        M_prev = M
-        states[n_pre + tw] = x
+    states = log_aging_states(_lattice_pack(seed=seed, n=3000), [0, 1, 2, 4, 8, 16, 32, 64],
+                              c, n_pre, rng)
     root.mkdir(parents=True)
     (root / "params.json").write_text("{}")
     _write_run(root / "run.h5", states, n_pre=n_pre)

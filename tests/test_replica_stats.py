@@ -21,6 +21,7 @@ from taplab.workflow.errors import InputError
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import paired  # benchmarks/ is a directory of scripts, not a package
+from synthetic_run import log_aging_states
 
 D = 45e-6
 N_BEADS = 2000
@@ -113,12 +114,7 @@ def _member(root: Path, seed: int, n_pre: int = 5, c: float = (8e-9) ** 2,
     rng = np.random.default_rng(seed)
     lo, hi = BOX[:, 0], BOX[:, 1]
     x = lo + rng.random((N_BEADS, 3)) * (hi - lo)
-    states, M_prev = {}, 0.0
-    for tw in tws:
-        M = c * np.log1p(tw / 1e-3)
-        x = x + rng.normal(0.0, np.sqrt((M - M_prev) / 3), x.shape)
-        M_prev = M
-        states[n_pre + tw] = x
+    states = log_aging_states(x, tws, c, n_pre, rng)
     root.mkdir(parents=True)
     (root / "params.json").write_text("{}")
     n_taps = max(states)

@@ -107,12 +107,7 @@ def figure_distributions(path: str | Path, dsigma: float = 0.05, sigma0: float =
     for ax in (ax_a, ax_b):
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def figure_exponents(path: str | Path, dsigma: float = 0.05, sigma0: float = 1.0,
@@ -153,6 +148,13 @@ def figure_exponents(path: str | Path, dsigma: float = 0.05, sigma0: float = 1.0
     ax_e.legend(fontsize=8)
     for a in (ax, ax_e):
         a.grid(alpha=0.3, which="both")
+    return _save(fig, path)
+
+
+def _save(fig, path: str | Path) -> Path:
+    """Lay out, write (120 dpi, parents made) and close ``fig``; returns the path."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
