@@ -1,5 +1,6 @@
-"""Blow-up detection during taps: an oversized step trips the kinetic-energy check, and a
-kept contact state whose overlaps exceed the limit stops the run.
+"""Blow-up detection during taps: an oversized step is stopped with the knob named, the
+kinetic-energy check stops a tap above its limit, and a kept contact state whose overlaps
+exceed the limit stops the run.
 
 The lost-atoms path (an oversized step in the preparation) is tested in test_failures.py.
 Here the pack is prepared at a safe step and the *tap* stage runs with the oversized one, so
@@ -62,8 +63,14 @@ def _with_pack(cache, prepared, proto) -> None:
     stagecache.store(cache, proto.stage_hash(0), prepared)
 
 
-def test_oversized_step_in_taps_trips_the_kinetic_energy_check(safe_pack, tmp_path,
+def test_oversized_step_in_taps_is_stopped_and_names_the_knob(safe_pack, tmp_path,
                                                                monkeypatch):
+    """~2.85 Rayleigh times: the pack blows up within the stage, whichever check sees it first.
+
+    The kinetic energy grows ~10x per step once the instability sets in, so whether the
+    check at a cycle's end (every 6 steps here) or LIGGGHTS' lost-atoms error comes first
+    depends on round-off (seen both ways); either error names the stage and dt_fraction.
+    """
     cache, _safe, prepared = safe_pack
     monkeypatch.setenv("TAPLAB_CACHE", str(cache))
     # 3 x 0.95 (the step is shortened to whole steps per period): ~2.85 Rayleigh times, far
@@ -74,12 +81,42 @@ def test_oversized_step_in_taps_trips_the_kinetic_energy_check(safe_pack, tmp_pa
     with pytest.raises(SimulationError) as err:
         Runner(bad, tmp_path / "bad", RunOptions(progress=False)).run()
     text = str(err.value)
+    assert "01-compact" in text and "dt_fraction" in text
+    assert "BLOWUP kinetic energy" in text or "beads left the box" in text
+    if "BLOWUP kinetic energy" in text:
+        ke, limit = _ke_and_limit(text)
+        assert ke > limit
+
+
+def test_kinetic_energy_above_the_limit_stops_the_tap(safe_pack, tmp_path, monkeypatch):
+    """The check itself, made deterministic: with the blow-up unit set 1e12 below a healthy
+    tap's kinetic energy (~1e-16 J) the first check of tap 1 trips, and the error quotes the
+    stage, the tap, the measured energy and the limit."""
+    from taplab.workflow import deck
+
+    _cache, safe, prepared = safe_pack
+    # a cache of its own holding only the preparation: no finished tap stage to reuse
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("TAPLAB_CACHE", str(cache))
+    _with_pack(cache, prepared, safe)
+    monkeypatch.setattr(deck, "kinetic_scale", lambda proto, i: 1e-30)
+    with pytest.raises(SimulationError) as err:
+        Runner(safe, tmp_path / "low", RunOptions(progress=False)).run()
+    text = str(err.value)
     assert "BLOWUP kinetic energy" in text and "dt_fraction" in text
     assert "01-compact" in text and "tap 1" in text
-    # the threshold was exceeded by orders of magnitude, not marginally: a healthy tap's
-    # kinetic energy is ~1e-16 J against a threshold of ~3e-10 J
     ke, limit = _ke_and_limit(text)
-    assert ke > 10 * limit
+    # the limit is the patched unit times the blow-up ratio times the beads
+    n = safe.scene.relaxation.blowup_ratio * 1e-30
+    assert limit == pytest.approx(n * _beads(text), rel=1e-6) and ke > 1e6 * limit
+
+
+def _beads(text: str) -> int:
+    """The bead count of the thermo lines the error quotes (the 'Atoms' column)."""
+    import re
+
+    rows = re.findall(r"^\s*\d+\s+(\d+)\s+\S+\s+\S+\s+\S+\s*$", text, flags=re.M)
+    return int(rows[-1])
 
 
 def _ke_and_limit(text: str) -> tuple[float, float]:
