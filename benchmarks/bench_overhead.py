@@ -91,7 +91,7 @@ def no_comoving(text: str) -> str:
 
 
 def segment_deck(run: Path) -> tuple[str, Path]:
-    """The current taps deck of the run's first gentle tap, and the segment directory."""
+    """The current taps deck of the run's first gentle tap (no dumps), and its segment."""
     from taplab.workflow import deck
     from taplab.workflow.derived import protocol_of
 
@@ -101,7 +101,11 @@ def segment_deck(run: Path) -> tuple[str, Path]:
     old = (seg / "deck.in").read_text()
     a = int(re.search(r"# Taps (\d+)\.\.", old).group(1))
     rel = re.search(r"^read_restart\s+(\S+)", old, flags=re.M).group(1)
-    return deck.render_taps(proto, STAGE, a, a, rel, [], [], 1), seg
+    # rendered with the tap's contacts kept, as the shipped probes keep them (the contact
+    # computes are defined), then without the dump commands themselves (their I/O is not
+    # what is measured)
+    text = deck.render_taps(proto, STAGE, a, a, rel, [], [a], 1)
+    return re.sub(r'^if "[^"]*" then "write_dump .*$', "", text, flags=re.M), seg
 
 
 def time_variants(seg: Path, decks: dict[str, str], repeats: int) -> dict[str, float]:

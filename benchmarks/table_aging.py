@@ -1,0 +1,72 @@
+"""The per-pack table of an analysed and fitted aging replica set (docs/results.md).
+
+    .venv/bin/python benchmarks/table_aging.py /work/runs/aging-window/set
+
+Reads each ``SET/replica=K`` (``summary.json`` after ``taplab analyze``, ``fit.json`` after
+``taplab fit``) and prints, per pack: the yield fraction F of the gentle taps binned in t_w
+(the gentle taps before the tap: 0, 1-9, 10-99, 100-), the same for F(> 1 nm), the slope
+dF/d ln t_w (least squares over the taps with t_w >= 1), the control's F_null, the packing
+change over the gentle and the reset taps, alpha, beta and x with their 95 % intervals, the
+trap model's own beta at that x, and the exponent gamma of tau ~ F^-gamma. Nothing is run.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+BINS = ((0, 0), (1, 9), (10, 99), (100, None))
+
+
+def pack_row(run: Path) -> dict:
+    """The numbers of one analysed and fitted replica."""
+    summary = json.loads((run / "summary.json").read_text())
+    fit = json.loads((run / "fit.json").read_text())
+    taps = summary["taps"]
+    gentle = [t for t in taps if t["stage"] == "gentle"]
+    tw = np.arange(len(gentle))
+    f = np.array([np.nan if t.get("sliding_fraction") is None else t["sliding_fraction"]
+                  for t in gentle])
+    f1 = np.array([(t.get("sliding_fraction_by_slip_m") or {}).get("1e-09", np.nan)
+                   for t in gentle], float)
+    ok = np.isfinite(f) & (tw >= 1)
+    slope = float(np.polyfit(np.log(tw[ok]), f[ok], 1)[0])
+    nulls = [t for t in taps if t["stage"] == "null"]
+    resets = [t for t in taps if t["stage"] == "reset"]
+    trap = fit["trap_model"]
+    gamma = trap["hypotheses"]["tau_tracks_inverse_F"]
+    return {
+        "phi_s": fit["phi_s"],
+        "F": [_bin(f, tw, b) for b in BINS], "F_1nm": [_bin(f1, tw, b) for b in BINS],
+        "dF_dlntw": slope, "F_null": nulls[-1]["sliding_fraction"],
+        "dphi_gentle": gentle[-1]["phi_com"] - nulls[-1]["phi_com"],
+        "dphi_reset": resets[-1]["phi_com"] - gentle[-1]["phi_com"] if resets else None,
+        "alpha": (fit["alpha"]["value"], fit["alpha"]["ci95"]),
+        "beta": (fit["beta"]["value"], fit["beta"]["ci95"]),
+        "x": (trap["dsigma_over_sigma0"], trap["dsigma_over_sigma0_ci95"]),
+        "model_beta": (trap["model_exponents"]["beta"], trap["model_exponents"]["beta_ci95"]),
+        "gamma": (gamma.get("gamma"), gamma.get("gamma_ci95")),
+        "particle_steps": summary["n_particles"] * sum(t["steps"] for t in taps),
+    }
+
+
+def _bin(values: np.ndarray, tw: np.ndarray, b: tuple[int, int | None]) -> float:
+    lo, hi = b
+    sel = (tw >= lo) & (tw <= (hi if hi is not None else tw.max())) & np.isfinite(values)
+    return float(np.mean(values[sel])) if sel.any() else float("nan")
+
+
+def main() -> None:
+    root = Path(sys.argv[1])
+    for run in sorted(root.glob("replica=*")):
+        row = pack_row(run)
+        print(run.name)
+        for key, value in row.items():
+            print(f"  {key:15s} {value}")
+
+
+if __name__ == "__main__":
+    main()
