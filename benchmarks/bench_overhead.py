@@ -29,13 +29,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import re
-import shutil
-import subprocess
 import sys
-import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -108,24 +103,6 @@ def segment_deck(run: Path) -> tuple[str, Path]:
     return re.sub(r'^if "[^"]*" then "write_dump .*$', "", text, flags=re.M), seg
 
 
-def time_variants(seg: Path, decks: dict[str, str], repeats: int) -> dict[str, float]:
-    """Best LIGGGHTS seconds of each deck from the segment's restart, interleaved."""
-    best = dict.fromkeys(decks, math.inf)
-    with tempfile.TemporaryDirectory(prefix="taplab-overhead-") as tmp:
-        shutil.copytree(seg.parent.parent, Path(tmp), dirs_exist_ok=True,
-                        ignore=shutil.ignore_patterns("states.h5", "dumps", "*.dump"))
-        work = Path(tmp) / seg.parent.name / seg.name
-        for _ in range(repeats):
-            for key, text in decks.items():
-                (work / "t.in").write_text(text)
-                t0 = time.perf_counter()
-                subprocess.run(["liggghts", "-in", "t.in", "-log", f"{key}.log", "-screen",
-                                "/dev/null"], cwd=work, check=True, stdin=subprocess.DEVNULL)
-                best[key] = min(best[key], time.perf_counter() - t0)
-                print(f"  {key:14s} {time.perf_counter() - t0:7.2f} s", flush=True)
-    return best
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", type=Path, required=True, help="reference run directories (kept)")
@@ -141,7 +118,7 @@ def main() -> None:
     steps = _steps(tap)
     decks = {"taplab": tap, "nested": nested(tap), "walls_at_rest": walls_at_rest(tap),
              "no_comoving": no_comoving(tap), "bare": refpack.bare_deck(tap, steps)}
-    best = time_variants(seg, decks, args.repeats)
+    best = refpack.time_decks(seg, decks, args.repeats)
     n = json.loads((run / "summary.json").read_text())["n_particles"]
     result = {"youngs_modulus_pa": args.modulus, "n_particles": n, "steps": steps,
               "particle_steps": steps * n, "repeats": args.repeats, "seconds": best,

@@ -202,32 +202,39 @@ def one_tap_deck(segment_deck: str) -> str:
                   count=1, flags=re.M)
 
 
-def time_against_bare(segment: Path, steps: int, repeats: int = 2) -> dict[str, float]:
-    """LIGGGHTS seconds of one taplab tap and of the bare deck of the same steps, interleaved.
+def time_decks(segment: Path, decks: dict[str, str], repeats: int = 2) -> dict[str, float]:
+    """Best LIGGGHTS seconds of each deck, run from the segment's restart, interleaved.
 
-    Both start from the segment's restart file in a scratch copy of the segment; best of
-    ``repeats`` each (the machine is shared: the interleaving shares its drift).
+    Each deck runs in a scratch copy of the segment's run directory (its states and dumps left
+    out); the machine is shared: the interleaving shares its drift between the decks.
     """
     import shutil
     import subprocess
     import tempfile
     import time
 
-    text = (segment / "deck.in").read_text()
-    best = {"taplab_s": math.inf, "bare_s": math.inf}
-    with tempfile.TemporaryDirectory(prefix="taplab-bare-") as tmp:
+    best = dict.fromkeys(decks, math.inf)
+    with tempfile.TemporaryDirectory(prefix="taplab-timing-") as tmp:
         work = Path(tmp) / segment.parent.name / segment.name
         shutil.copytree(segment.parent.parent, Path(tmp), dirs_exist_ok=True,
                         ignore=shutil.ignore_patterns("states.h5", "dumps", "*.dump"))
         (work / "dumps").mkdir(exist_ok=True)
-        decks = {"taplab_s": one_tap_deck(text), "bare_s": bare_deck(text, steps)}
         for _ in range(repeats):
             for key, deck in decks.items():
                 (work / "t.in").write_text(deck)
                 t0 = time.perf_counter()
-                subprocess.run(["liggghts", "-in", "t.in", "-log", "t.log", "-screen",
+                subprocess.run(["liggghts", "-in", "t.in", "-log", f"{key}.log", "-screen",
                                 "/dev/null"], cwd=work, check=True, stdin=subprocess.DEVNULL)
                 best[key] = min(best[key], time.perf_counter() - t0)
+    return best
+
+
+def time_against_bare(segment: Path, steps: int, repeats: int = 2) -> dict[str, float]:
+    """LIGGGHTS seconds of one taplab tap and of the bare deck of the same steps, interleaved
+    (best of ``repeats`` each, :func:`time_decks`)."""
+    text = (segment / "deck.in").read_text()
+    best = time_decks(segment, {"taplab_s": one_tap_deck(text),
+                                "bare_s": bare_deck(text, steps)}, repeats)
     best["ratio"] = best["taplab_s"] / best["bare_s"]
     best["steps"] = steps
     return best
