@@ -28,7 +28,7 @@ def _with(path: str, value) -> dict:
 def test_every_shipped_protocol_loads():
     names = protocol.shipped()
     assert {"default", "tiny", "aging", "aging-window", "fig1-compaction",
-            "fig3-aging"} <= set(names)
+            "fig3-aging", "fig3-window"} <= set(names)
     for name in names:
         for _, proto in protocol.read_variants(name):
             assert proto.stages[0].kind == "prepare"
@@ -154,7 +154,8 @@ def test_a_stage_of_zero_taps_is_a_valid_no_op(tmp_path, monkeypatch):
     assert [t["stage"] for t in s["taps"]] == ["gentle"]
 
 
-@pytest.mark.parametrize("name", ["default", "aging", "aging-window", "fig1-compaction"])
+@pytest.mark.parametrize("name", ["default", "aging", "aging-window", "fig1-compaction",
+                                  "fig3-window"])
 def test_shipped_taps_have_the_papers_peak_accelerations(name):
     """Whatever the drive frequency, strong taps are the paper's 300 nm and gentle ones its
     50 nm at 1 kHz in peak acceleration (a protocol at another frequency scales them)."""
