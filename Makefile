@@ -40,7 +40,7 @@ demo: setup
 
 test: setup
 	$(BIN)/ruff check workflow analysis tests benchmarks
-	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q --durations=12
 
 # The fast tier (docs/testing.md): no LIGGGHTS, no rendering, nothing marked slow.
 test-fast: setup

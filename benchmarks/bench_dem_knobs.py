@@ -19,6 +19,7 @@ ramps of 1 cycle, fundamental of the square wave, Janssen overburden (94 Pa), qu
              compacted under that lid ("/own", not paired)
     dt       0.05 t_R
     quiet    1e-9 m g' d
+    rerun    the base again, on today's decks (the round-off floor of a paired difference)
     rolling  rolling friction 0.05 (cdt)
     damping  restitution 0.1 (a wetter contact)
 
@@ -67,6 +68,10 @@ KNOBS: dict[str, tuple[dict, float]] = {
     "lid=hydrostatic/own": ({"cell": {"overburden": "hydrostatic"}}, 1.0),
     "dt=0.05": ({"numerics": {"dt_fraction": 0.05}}, 1.0),
     "quiet=1e-9": ({"relaxation": {"quiet_ratio": 1e-9}}, 1.0),
+    # the base scene again, with the decks of today's templates: the reference's prefix was
+    # run by older decks that rounded the comoving forces to 15 digits, so this row is the
+    # floor below which a paired difference is round-off amplified by the packs' chaos
+    "rerun": ({}, 1.0),
     "rolling=0.05": ({"beads": {"rolling_friction": 0.05}}, 1.0),
     "restitution=0.1": ({"beads": {"restitution": 0.1}}, 1.0),
 }

@@ -1,16 +1,20 @@
-"""The paper's Fig. 3 from the DEM: the shipped ``fig3-aging`` sweep, run, analysed and fitted.
+"""The paper's Fig. 3 from the DEM: a shipped sweep over compaction, run, analysed and fitted.
 
-Run:  .venv/bin/python benchmarks/bench_fig3.py [--np 2] [--out benchmarks/out/fig3]
+Run:  .venv/bin/python benchmarks/bench_fig3.py [--protocol fig3-window] [--jobs 3]
+                                                 [--out benchmarks/out/fig3]
 
-About 1 h 45 min on 2 ranks here (three runs of the 1000-bead aging scene: 0, 20 and 120
-strong taps, then 200 gentle taps each). A run directory that is already complete is not
-recomputed (taplab's run directories resume), so rerunning this script on the same ``--out``
-only redoes ``analyze`` and ``fit`` and prints the table again.
+The default, ``fig3-window``, is three runs of the 238-bead reference window (0, 20 and 120
+strong taps, then 150 gentle taps each at 100 MPa), about 9e9 particle-steps in all: run its
+members side by side (``--jobs 3``; more jobs than cores are allowed here, the members are
+independent). ``--protocol fig3-aging --np 2`` is the 1000-bead scene, ~3.5e10. A run
+directory that is already complete is not recomputed (taplab's run directories resume), so
+rerunning this script on the same ``--out`` only redoes ``analyze`` and ``fit`` and prints
+the table again.
 
 Prints one row per packing fraction: phi_s, the rise of phi over the gentle taps, tau at
 t_w = 10 and 100, beta and alpha with their 95 % intervals, how many tau lie beyond the
 longest lag (extrapolated), the yield fraction of the first and last gentle tap, the trap
-model's x, and each run's wall time and seconds per tap. Writes benchmarks/out/fig3.json and
+model's x, and each run's particle-steps and wall time. Writes benchmarks/out/fig3.json and
 copies the sweep's figures (fit_tau_tw.png, fit_exponents.png, fit_compaction.png) beside it
 as fig3_*.png.
 """
@@ -44,26 +48,30 @@ def _member_row(member: dict, out: Path) -> dict:
     gentle = [t for t in summary["taps"] if t["stage"] == "gentle"]
     F = [t["sliding_fraction"] for t in gentle if t.get("sliding_fraction") is not None]
     n_taps = len(summary["taps"])
+    steps = sum(t["steps"] for t in summary["taps"])
     return {
         **member,
         "phi_bulk_end": gentle[-1]["phi_bulk"] if gentle else None,
         "F_first": F[0] if F else None, "F_last": F[-1] if F else None,
         "wall_time_s": summary["wall_time_s"], "n_taps": n_taps,
         "s_per_tap": summary["wall_time_s"] / max(n_taps, 1),
+        "particle_steps": summary["n_particles"] * steps,
     }
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--np", type=int, default=2, help="MPI ranks per run")
+    ap.add_argument("--np", type=int, default=1, help="MPI ranks per run")
+    ap.add_argument("--jobs", type=int, default=3, help="members run side by side")
     ap.add_argument("--out", type=Path, default=OUT / "fig3", help="the sweep's directory")
-    ap.add_argument("--protocol", default="fig3-aging", help="a protocol with a sweep")
+    ap.add_argument("--protocol", default="fig3-window", help="a protocol with a sweep")
     args = ap.parse_args(argv)
 
     t0 = time.perf_counter()
     # what `taplab run`, `taplab analyze --no-figures` and `taplab fit` do on the sweep
     try:
-        run_file(args.protocol, args.out, RunOptions(np=args.np, progress=False))
+        run_file(args.protocol, args.out, RunOptions(np=args.np, progress=False),
+                 jobs=args.jobs, force_jobs=True)
         analyze_sweep(args.out, AnalyzeOptions(figures=False))
         fit = fit_sweep(args.out)
     except TaplabError as exc:
@@ -73,7 +81,7 @@ def main(argv=None) -> int:
     rows = [_member_row(m, args.out) for m in fit["members"]]
 
     head = ("run", "phi_s", "dphi gentle", "tau(10)", "tau(100)", "beta",
-            "alpha", "tau > lag", "F first->last", "trap x", "wall s", "s/tap")
+            "alpha", "tau > lag", "F first->last", "trap x", "particle-steps", "wall s")
     print(" | ".join(head))
     for r in rows:
         tau = r["tau_at_tw"]
@@ -85,7 +93,7 @@ def main(argv=None) -> int:
                f"{r['n_tau_beyond_longest_lag']}/{r['n_tau']}",
                f"{r['F_first']:.2f}->{r['F_last']:.2f}" if r["F_first"] else "n/a",
                _ci(r["dsigma_over_sigma0"], r["dsigma_over_sigma0_ci95"]),
-               f"{r['wall_time_s']:.0f}", f"{r['s_per_tap']:.1f}"]
+               f"{r['particle_steps']:.2e}", f"{r['wall_time_s']:.0f}"]
         print(" | ".join(fmt))
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "fig3.json").write_text(json.dumps(

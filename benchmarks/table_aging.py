@@ -1,13 +1,16 @@
-"""The per-pack table of an analysed and fitted aging replica set (docs/results.md).
+"""The per-pack table of an analysed and fitted aging replica set or sweep (docs/results.md).
 
     .venv/bin/python benchmarks/table_aging.py /work/runs/aging-window/set
+    .venv/bin/python benchmarks/table_aging.py /work/runs/fig3-window
 
-Reads each ``SET/replica=K`` (``summary.json`` after ``taplab analyze``, ``fit.json`` after
-``taplab fit``) and prints, per pack: the yield fraction F of the gentle taps binned in t_w
+Reads each member run of ``SET`` (``replica=K`` of a replica set, ``LABEL`` of a sweep;
+``summary.json`` after ``taplab analyze``, ``fit.json`` after ``taplab fit``) and prints,
+per pack: the yield fraction F of the gentle taps binned in t_w
 (the gentle taps before the tap: 0, 1-9, 10-99, 100-), the same for F(> 1 nm), the slope
 dF/d ln t_w (least squares over the taps with t_w >= 1), the control's F_null, the packing
 change over the gentle and the reset taps, alpha, beta and x with their 95 % intervals, the
-trap model's own beta at that x, and the exponent gamma of tau ~ F^-gamma. Nothing is run.
+trap model's own beta at that x, the exponent gamma of tau ~ F^-gamma, and tau at the first
+and last fitted t_w. Nothing is run.
 """
 
 from __future__ import annotations
@@ -49,8 +52,22 @@ def pack_row(run: Path) -> dict:
         "x": (trap["dsigma_over_sigma0"], trap["dsigma_over_sigma0_ci95"]),
         "model_beta": (trap["model_exponents"]["beta"], trap["model_exponents"]["beta_ci95"]),
         "gamma": (gamma.get("gamma"), gamma.get("gamma_ci95")),
+        "tau_first_last": _tau_ends(fit["tau"]),
         "particle_steps": summary["n_particles"] * sum(t["steps"] for t in taps),
     }
+
+
+def _tau_ends(tau: dict) -> tuple | None:
+    """(t_w, tau) at the first and the last t_w where tau was fitted."""
+    tw, values = tau.get("t_w") or [], tau.get("tau") or []
+    return ((tw[0], values[0]), (tw[-1], values[-1])) if tw else None
+
+
+def members(root: Path) -> list[Path]:
+    """The member runs under ``root``: its replicas, its sweep's labels, or both nested."""
+    found = sorted(p.parent for p in root.glob("*/summary.json"))
+    found += sorted(p.parent for p in root.glob("*/replica=*/summary.json"))
+    return found
 
 
 def _bin(values: np.ndarray, tw: np.ndarray, b: tuple[int, int | None]) -> float:
@@ -61,9 +78,9 @@ def _bin(values: np.ndarray, tw: np.ndarray, b: tuple[int, int | None]) -> float
 
 def main() -> None:
     root = Path(sys.argv[1])
-    for run in sorted(root.glob("replica=*")):
+    for run in members(root):
         row = pack_row(run)
-        print(run.name)
+        print(run.relative_to(root))
         for key, value in row.items():
             print(f"  {key:15s} {value}")
 
