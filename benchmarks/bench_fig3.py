@@ -65,14 +65,17 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=3, help="members run side by side")
     ap.add_argument("--out", type=Path, default=OUT / "fig3", help="the sweep's directory")
     ap.add_argument("--protocol", default="fig3-window", help="a protocol with a sweep")
+    ap.add_argument("--collect", action="store_true", help="run and analyse nothing: fit "
+                    "and table a sweep whose members `taplab analyze` has done")
     args = ap.parse_args(argv)
 
     t0 = time.perf_counter()
     # what `taplab run`, `taplab analyze --no-figures` and `taplab fit` do on the sweep
     try:
-        run_file(args.protocol, args.out, RunOptions(np=args.np, progress=False),
-                 jobs=args.jobs, force_jobs=True)
-        analyze_sweep(args.out, AnalyzeOptions(figures=False))
+        if not args.collect:
+            run_file(args.protocol, args.out, RunOptions(np=args.np, progress=False),
+                     jobs=args.jobs, force_jobs=True)
+            analyze_sweep(args.out, AnalyzeOptions(figures=False))
         fit = fit_sweep(args.out)
     except TaplabError as exc:
         print(f"bench_fig3: {exc}", file=sys.stderr)

@@ -40,17 +40,19 @@ def pack_row(run: Path) -> dict:
     nulls = [t for t in taps if t["stage"] == "null"]
     resets = [t for t in taps if t["stage"] == "reset"]
     trap = fit["trap_model"]
-    gamma = trap["hypotheses"]["tau_tracks_inverse_F"]
+    gamma = trap.get("hypotheses", {}).get("tau_tracks_inverse_F", {})
     return {
         "phi_s": fit["phi_s"],
         "F": [_bin(f, tw, b) for b in BINS], "F_1nm": [_bin(f1, tw, b) for b in BINS],
         "dF_dlntw": slope, "F_null": nulls[-1]["sliding_fraction"],
         "dphi_gentle": gentle[-1]["phi_com"] - nulls[-1]["phi_com"],
         "dphi_reset": resets[-1]["phi_com"] - gentle[-1]["phi_com"] if resets else None,
-        "alpha": (fit["alpha"]["value"], fit["alpha"]["ci95"]),
-        "beta": (fit["beta"]["value"], fit["beta"]["ci95"]),
-        "x": (trap["dsigma_over_sigma0"], trap["dsigma_over_sigma0_ci95"]),
-        "model_beta": (trap["model_exponents"]["beta"], trap["model_exponents"]["beta_ci95"]),
+        # a value the fit could not measure is None (fit.json's messages say why)
+        "alpha": (fit["alpha"].get("value"), fit["alpha"].get("ci95")),
+        "beta": (fit["beta"].get("value"), fit["beta"].get("ci95")),
+        "x": (trap.get("dsigma_over_sigma0"), trap.get("dsigma_over_sigma0_ci95")),
+        "model_beta": (trap.get("model_exponents", {}).get("beta"),
+                       trap.get("model_exponents", {}).get("beta_ci95")),
         "gamma": (gamma.get("gamma"), gamma.get("gamma_ci95")),
         "tau_first_last": _tau_ends(fit["tau"]),
         "particle_steps": summary["n_particles"] * sum(t["steps"] for t in taps),
@@ -79,8 +81,14 @@ def _bin(values: np.ndarray, tw: np.ndarray, b: tuple[int, int | None]) -> float
 def main() -> None:
     root = Path(sys.argv[1])
     for run in members(root):
-        row = pack_row(run)
         print(run.relative_to(root))
+        if not (run / "fit.json").is_file():
+            print("  not fitted yet: taplab analyze, then taplab fit")
+            continue
+        row = pack_row(run)
+        fit = json.loads((run / "fit.json").read_text())
+        for message in fit.get("messages", []):
+            print(f"  note: {message}")
         for key, value in row.items():
             print(f"  {key:15s} {value}")
 
