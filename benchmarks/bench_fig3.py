@@ -4,12 +4,12 @@ Run:  .venv/bin/python benchmarks/bench_fig3.py [--protocol fig3-window] [--jobs
                                                  [--out benchmarks/out/fig3]
 
 The default, ``fig3-window``, is three runs of the 238-bead reference window (0, 20 and 120
-strong taps, then 150 gentle taps each at 100 MPa), about 9e9 particle-steps in all: run its
-members side by side (``--jobs 3``; more jobs than cores are allowed here, the members are
-independent). ``--protocol fig3-aging --np 2`` is the 1000-bead scene, ~3.5e10. A run
-directory that is already complete is not recomputed (taplab's run directories resume), so
-rerunning this script on the same ``--out`` only redoes ``analyze`` and ``fit`` and prints
-the table again.
+strong taps, then 150 gentle taps each at 100 MPa), 7.8e9 particle-steps in all (measured,
+docs/results.md): run its members side by side (``--jobs 3``; more jobs than cores are
+allowed here, the members are independent). ``--protocol fig3-aging --np 2`` is the
+1000-bead scene, ~3.5e10. A run directory that is already complete is not recomputed
+(taplab's run directories resume), so rerunning this script on the same ``--out`` only redoes
+``analyze`` and ``fit`` and prints the table again; ``--collect`` only fits and tables.
 
 Prints one row per packing fraction: phi_s, the rise of phi over the gentle taps, tau at
 t_w = 10 and 100, beta and alpha with their 95 % intervals, how many tau lie beyond the

@@ -56,6 +56,7 @@ def pack_row(run: Path) -> dict:
         "gamma": (gamma.get("gamma"), gamma.get("gamma_ci95")),
         "tau_first_last": _tau_ends(fit["tau"]),
         "particle_steps": summary["n_particles"] * sum(t["steps"] for t in taps),
+        "messages": fit.get("messages", []),
     }
 
 
@@ -86,8 +87,7 @@ def main() -> None:
             print("  not fitted yet: taplab analyze, then taplab fit")
             continue
         row = pack_row(run)
-        fit = json.loads((run / "fit.json").read_text())
-        for message in fit.get("messages", []):
+        for message in row.pop("messages"):
             print(f"  note: {message}")
         for key, value in row.items():
             print(f"  {key:15s} {value}")
