@@ -18,7 +18,14 @@ from scipy import integrate
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 from taplab.workflow.ingest import phi_from_com
-from taplab.workflow.packing import Window, bulk_box, phi_bulk, phi_surface, surface_height
+from taplab.workflow.packing import (
+    Window,
+    bulk_box,
+    phi_bulk,
+    phi_in_box,
+    phi_surface,
+    surface_height,
+)
 
 D = 45e-6
 R = D / 2
@@ -329,3 +336,24 @@ def test_phi_bulk_sampling_error_is_what_the_docstring_states():
     assert vals.std(ddof=1) < stated
     assert abs(vals.mean() - exact) < 4 * vals.std(ddof=1) / math.sqrt(25)
     assert phi_bulk(p, r, w) == phi_bulk(p, r, w)  # a state's own number is reproducible
+
+
+def test_phi_in_box_on_a_given_box_and_the_difference_of_two_states_in_it():
+    """A box the caller fixes (off-centre, walled on every side) reads the pack's exact fraction,
+    and the same box and seed on two states resolve one bead's volume: removing the bead
+    nearest the centre lowers phi by V_bead / V_box (~2e-3 here) to 10 % over seeds (measured:
+    within 3.5 % on 5 seeds), where two independent estimates would each be off by ~6e-4."""
+    rng = np.random.default_rng(3)
+    lx, ly, height = 10 * D, 10 * D, 16 * D
+    p, r = jittered_fcc(rng, lx, ly, height)
+    w = Window(lx, ly, False, False)
+    box = np.array([[1 * D, 7 * D], [2 * D, 8 * D], [3 * D, 9 * D]])
+    exact = exact_fraction(p, r, box)
+    assert abs(phi_in_box(p, r, w, box) - exact) < PHI_BULK_REL_TOL * exact
+    k = int(np.argmin(((p - box.mean(axis=1)) ** 2).sum(axis=1)))
+    keep = np.arange(len(p)) != k
+    one_bead = 4 / 3 * math.pi * r[k] ** 3 / float(np.prod(np.diff(box, axis=1)))
+    for seed in range(3):
+        drop = phi_in_box(p, r, w, box, seed=seed) - phi_in_box(p[keep], r[keep], w, box,
+                                                                 seed=seed)
+        assert drop == pytest.approx(one_bead, rel=0.10)

@@ -110,12 +110,24 @@ def phi_bulk(position: np.ndarray, radius: np.ndarray, window: Window, margin: f
     with a standard deviation of at most ~0.013 / sqrt(N) for N beads in the box at 8 points per
     diameter. Returns NaN when the pile is too small to hold such a box.
     """
-    position = np.asarray(position, float)
-    radius = np.asarray(radius, float)
-    d = 2.0 * float(radius.mean())
     bounds = bulk_box(position, radius, window, margin)
     if bounds is None:
         return math.nan
+    return phi_in_box(position, radius, window, bounds, points_per_diameter, seed)
+
+
+def phi_in_box(position: np.ndarray, radius: np.ndarray, window: Window, bounds: np.ndarray,
+               points_per_diameter: int = 8, seed: int = SAMPLE_SEED) -> float:
+    """Solid fraction inside the box ``bounds`` ((3, 2), m), by jittered sampling.
+
+    The estimator of :func:`phi_bulk` on a box given by the caller: the same box and seed on
+    two states of one pack compare them at the same sample points, so the sampling error of
+    their difference comes only from the beads that moved.
+    """
+    position = np.asarray(position, float)
+    radius = np.asarray(radius, float)
+    bounds = np.asarray(bounds, float)
+    d = 2.0 * float(radius.mean())
     lo, hi = bounds[:, 0], bounds[:, 1]
     counts = np.array([max(1, round((b - a) / (d / points_per_diameter))) for a, b in bounds])
     size = (hi - lo) / counts
