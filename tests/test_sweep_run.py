@@ -39,16 +39,21 @@ keep_contacts = "all"
 """
 
 
-def test_sweep_runs_share_the_pack_and_fit_together(tmp_path, liggghts_bin):
+def test_sweep_runs_share_the_pack_and_fit_together(tmp_path, liggghts_bin, monkeypatch):
     from taplab.analysis import aging
     from taplab.workflow.cli import main
 
+    monkeypatch.setenv("TAPLAB_CACHE", str(tmp_path / "cache"))  # empty: nothing prepared
     proto = tmp_path / "sweep.toml"
     proto.write_text(SWEEP)
     out = tmp_path / "sweep"
-    assert main(["run", str(proto), "--out", str(out), "--quiet",
-                 "--liggghts", liggghts_bin]) == 0
+    # the members side by side: the one preparation they share is computed by one of them
+    assert main(["run", str(proto), "--out", str(out), "--quiet", "--jobs", "2",
+                 "--force-jobs", "--liggghts", liggghts_bin]) == 0
     runs = [out / "taps=0", out / "taps=2"]
+    restart = [run / "stages" / "00-prepare" / "seg0000" / "end.restart" for run in runs]
+    assert restart[0].stat().st_ino == restart[1].stat().st_ino  # one file, linked twice
+    assert restart[0].stat().st_nlink == 3  # and the cache's entry
     packs = []
     for run, n_strong in zip(runs, (0, 2), strict=True):
         s = json.loads((run / "summary.json").read_text())

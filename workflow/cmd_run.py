@@ -18,7 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "recomputed; an interrupted run resumes from its last restart file. OUT defaults to "
         "runs/NAME-HASH, keyed by the hash of the protocol's parameters. With --replicas N, "
         "N independent packs (preparation seeds derived from the protocol's) run into "
-        "OUT/replica=1 ... OUT/replica=N, --jobs at a time.")
+        "OUT/replica=1 ... OUT/replica=N, --jobs at a time; the members of a sweep run the "
+        "same way, and a stage they share is computed once.")
     p.add_argument("protocol", help="protocol file (.toml) or the name of a shipped protocol "
                    "(see 'taplab protocols')")
     p.add_argument("--out", type=Path, default=None, help="run directory (default: "
@@ -27,8 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "(mpirun -np N); default 1")
     p.add_argument("--replicas", type=int, default=1, help="independent packs of the protocol "
                    "(default 1: one run, no replica directories)")
-    p.add_argument("--jobs", type=int, default=None, help="replicas run at a time (default: "
-                   "as many as the cores hold at --np ranks each)")
+    p.add_argument("--jobs", type=int, default=None, help="members (replicas, sweep values) run "
+                   "at a time (default: as many as the cores hold at --np ranks each)")
     p.add_argument("--force-jobs", action="store_true", help="allow --jobs x --np above the "
                    "number of cores")
     p.add_argument("--replica", type=int, default=None, metavar="K",

@@ -14,6 +14,7 @@ or damaged gets them rebuilt from its segments, without LIGGGHTS.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import os
@@ -175,15 +176,21 @@ class Runner:
             sdir = self.layout.stage_dir(i, st.kind)
             key = self.proto.stage_hash(i)
             progress.stage(f"{i:02d} {st.kind}")
-            if not (sdir / DONE).exists() and stagecache.fetch(cache, key, sdir):
-                progress.note(f"stage {i} ({st.kind}) reused from the stage cache ({key})")
-            done = self._run_stage(i, st, sdir, taps_done, restart, progress)
-            if done is None:
-                return False
-            taps_done, restart = done
-            sdir.mkdir(parents=True, exist_ok=True)  # a stage of 0 taps has no segment
-            (sdir / DONE).write_text(key + "\n")
-            stagecache.store(cache, key, sdir)
+            fresh = not (sdir / DONE).exists()
+            # runs side by side that share this stage compute it once: the others wait, fetch
+            held = (stagecache.claim(cache, key, lambda i=i, st=st: progress.note(
+                f"stage {i} ({st.kind}): another run is computing it; waiting for it"))
+                if fresh else contextlib.nullcontext())
+            with held:
+                if fresh and stagecache.fetch(cache, key, sdir):
+                    progress.note(f"stage {i} ({st.kind}) reused from the stage cache ({key})")
+                done = self._run_stage(i, st, sdir, taps_done, restart, progress)
+                if done is None:
+                    return False
+                taps_done, restart = done
+                sdir.mkdir(parents=True, exist_ok=True)  # a stage of 0 taps has no segment
+                (sdir / DONE).write_text(key + "\n")
+                stagecache.store(cache, key, sdir)
         return True
 
     def _run_stage(self, i: int, st: Prepare | TapStage, sdir: Path, taps_done: int,
@@ -352,8 +359,8 @@ def run_file(name_or_path: str, out: Path | None = None, options: RunOptions | N
         Independent packs of each protocol (:mod:`taplab.workflow.replicas`).
     jobs
         Members run at a time; default: as many as the cores hold at ``options.np`` ranks,
-        and never more than the replicas (sweep members share stages through the cache, so
-        they run one after the other).
+        and never more than the members. Members that share a stage compute it once (the
+        first claims it, :func:`~taplab.workflow.stagecache.claim`; the others wait for it).
     only
         Run only replica ``only`` of each set (one task of a job array).
     force_jobs
@@ -368,9 +375,6 @@ def run_file(name_or_path: str, out: Path | None = None, options: RunOptions | N
     if only is not None and not 1 <= only <= replicas:
         raise InputError("--replica", only, f"an integer in [1, {replicas}] "
                          f"(--replicas {replicas})")
-    cores = os.cpu_count() or 1
-    jobs = jobs if jobs is not None else max(1, min(replicas, cores // options.np))
-    rep.check_jobs(jobs, options.np, force_jobs, cores)
     found = read_variants(name_or_path)
     base_name = found[0][1].name.split("[")[0]
     members = [(label, proto, rep.members(proto, replicas) if replicas > 1 else None)
@@ -387,6 +391,9 @@ def run_file(name_or_path: str, out: Path | None = None, options: RunOptions | N
         rep.write_manifest(target, proto, replicas)
         runs.extend((target / rlabel, rproto) for k, (rlabel, rproto) in enumerate(reps, 1)
                     if only is None or only == k)
+    cores = os.cpu_count() or 1
+    jobs = jobs if jobs is not None else max(1, min(len(runs), cores // options.np))
+    rep.check_jobs(jobs, options.np, force_jobs, cores)
     shared = jobs > 1 or len(runs) > 1
 
     def run_one(proto: Protocol, target: Path, on_tap: Callable[[int], None]) -> dict:

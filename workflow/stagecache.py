@@ -5,15 +5,23 @@ stages (decks name the stage key, not the run), so a finished stage is stored on
 ``CACHE/<stage hash>/`` and linked into any run that needs it instead of being recomputed.
 The cache is ``$TAPLAB_CACHE`` (``off`` disables it), else ``$XDG_CACHE_HOME/taplab/stages``,
 else ``~/.cache/taplab/stages``. Files are hard-linked when cache and run share a file system.
+
+Runs side by side that need the same unfinished stage (the members of a sweep share their
+preparation) would each compute it. :func:`claim` makes that stage's computation exclusive:
+the first run to claim the key computes and stores it, the others wait on the lock, then
+fetch it. The lock is an ``flock`` on a file beside the entry, so the operating system
+releases it when its holder dies; a waiter that then finds no entry computes the stage itself.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
 import os
 import shutil
 import threading
+from collections.abc import Callable, Iterator
 from importlib import resources
 from pathlib import Path
 
@@ -38,6 +46,43 @@ def cache_root() -> Path | None:
         return None if env.strip().lower() in ("", "off", "0", "none") else Path(env)
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "taplab" / "stages"
+
+
+@contextlib.contextmanager
+def claim(root: Path | None, key: str, on_wait: Callable[[], None] | None = None
+          ) -> Iterator[None]:
+    """Hold the exclusive right to compute stage ``key`` for the duration of the block.
+
+    Parameters
+    ----------
+    root
+        The cache directory (:func:`cache_root`); ``None``: no cache, nothing to hold.
+    key
+        The stage's hash (:meth:`~taplab.workflow.protocol.Protocol.stage_hash`).
+    on_wait
+        Called once, before blocking, when another run (process or thread) holds the claim.
+
+    Inside the block, :func:`fetch` first: a run that waited finds the stage stored.
+    """
+    if root is None:
+        yield
+        return
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        fd = os.open(root / f".{key}-{code_key()}.lock", os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError:  # a read-only or full cache must not stop a run: compute unclaimed
+        yield
+        return
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            if on_wait is not None:
+                on_wait()
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing the descriptor releases the lock
 
 
 def _link_tree(src: Path, dst: Path) -> None:
