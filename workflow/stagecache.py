@@ -80,6 +80,8 @@ def claim(root: Path | None, key: str, on_wait: Callable[[], None] | None = None
             if on_wait is not None:
                 on_wait()
             fcntl.flock(fd, fcntl.LOCK_EX)
+        except OSError:  # a file system without locks (some network mounts): compute unclaimed
+            pass
         yield
     finally:
         os.close(fd)  # closing the descriptor releases the lock
