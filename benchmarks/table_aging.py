@@ -5,8 +5,9 @@
 
 Reads each member run of ``SET`` (``replica=K`` of a replica set, ``LABEL`` of a sweep;
 ``summary.json`` after ``taplab analyze``, ``fit.json`` after ``taplab fit``) and prints,
-per pack: the yield fraction F of the gentle taps binned in t_w
-(the gentle taps before the tap: 0, 1-9, 10-99, 100-), the same for F(> 1 nm), the slope
+per pack: phi_s by the fit's gauge, by the top surface and by the centre of mass, the yield
+fraction F of the gentle taps binned in t_w (the gentle taps before the tap: 0, 1-9, 10-99,
+100-), the same for F(> 1 nm), the slope
 dF/d ln t_w (least squares over the taps with t_w >= 1), the control's F_null, the packing
 change over the gentle and the reset taps, alpha, beta and x with their 95 % intervals, the
 trap model's own beta at that x, the exponent gamma of tau ~ F^-gamma, and tau at the first
@@ -41,8 +42,12 @@ def pack_row(run: Path) -> dict:
     resets = [t for t in taps if t["stage"] == "reset"]
     trap = fit["trap_model"]
     gamma = trap.get("hypotheses", {}).get("tau_tracks_inverse_F", {})
+    start = _state_before(taps, gentle[0]["index"])
     return {
         "phi_s": fit["phi_s"],
+        # the same start by the camera's gauge and by the centre of mass (a bulk box of a few
+        # dozen bead volumes on a small window is the noisiest of the three)
+        "phi_s_surface": start.get("phi_surface"), "phi_s_com": start.get("phi_com"),
         "F": [_bin(f, tw, b) for b in BINS], "F_1nm": [_bin(f1, tw, b) for b in BINS],
         "dF_dlntw": slope, "F_null": nulls[-1]["sliding_fraction"],
         "dphi_gentle": gentle[-1]["phi_com"] - nulls[-1]["phi_com"],
@@ -58,6 +63,12 @@ def pack_row(run: Path) -> dict:
         "particle_steps": summary["n_particles"] * sum(t["steps"] for t in taps),
         "messages": fit.get("messages", []),
     }
+
+
+def _state_before(taps: list[dict], index: int) -> dict:
+    """The tap record just before tap ``index`` (the rest state the gentle taps start from)."""
+    before = [t for t in taps if t["index"] == index - 1]
+    return before[0] if before else {}
 
 
 def _tau_ends(tau: dict) -> tuple | None:
