@@ -11,7 +11,8 @@ allowed here, the members are independent). ``--protocol fig3-aging --np 2`` is 
 (taplab's run directories resume), so rerunning this script on the same ``--out`` only redoes
 ``analyze`` and ``fit`` and prints the table again; ``--collect`` only fits and tables.
 
-Prints one row per packing fraction: phi_s, the rise of phi over the gentle taps, tau at
+Prints one row per packing fraction: phi_s (the fit's gauge, then by the top surface and
+by the centre of mass), the change of phi_com over the gentle taps, tau at
 t_w = 10 and 100, beta and alpha with their 95 % intervals, how many tau lie beyond the
 longest lag (extrapolated), the yield fraction of the first and last gentle tap, the trap
 model's x, and each run's particle-steps and wall time. Writes benchmarks/out/fig3.json and
@@ -49,9 +50,16 @@ def _member_row(member: dict, out: Path) -> dict:
     F = [t["sliding_fraction"] for t in gentle if t.get("sliding_fraction") is not None]
     n_taps = len(summary["taps"])
     steps = sum(t["steps"] for t in summary["taps"])
+    first = gentle[0]["index"] if gentle else None
+    start = next((t for t in summary["taps"] if t["index"] == (first or 0) - 1), {})
     return {
         **member,
         "phi_bulk_end": gentle[-1]["phi_bulk"] if gentle else None,
+        # phi_s by the camera's gauge and by the centre of mass; phi_com's change is the one
+        # a window of a few hundred beads resolves (docs/results.md, the bulk box held fixed)
+        "phi_surface_start": start.get("phi_surface"), "phi_com_start": start.get("phi_com"),
+        "dphi_com_gentle": (gentle[-1]["phi_com"] - start["phi_com"]
+                            if gentle and start.get("phi_com") is not None else None),
         "F_first": F[0] if F else None, "F_last": F[-1] if F else None,
         "wall_time_s": summary["wall_time_s"], "n_taps": n_taps,
         "s_per_tap": summary["wall_time_s"] / max(n_taps, 1),
@@ -83,13 +91,16 @@ def main(argv=None) -> int:
     print("\n".join(describe_sweep(fit)))
     rows = [_member_row(m, args.out) for m in fit["members"]]
 
-    head = ("run", "phi_s", "dphi gentle", "tau(10)", "tau(100)", "beta",
-            "alpha", "tau > lag", "F first->last", "trap x", "particle-steps", "wall s")
+    head = ("run", "phi_s", "phi_surface", "phi_com", "dphi_com gentle", "tau(10)",
+            "tau(100)", "beta", "alpha", "tau > lag", "F first->last", "trap x",
+            "particle-steps", "wall s")
     print(" | ".join(head))
     for r in rows:
         tau = r["tau_at_tw"]
         fmt = [r["label"], f"{r['phi_s']:.4f}",
-               f"{r['phi_bulk_end'] - r['phi_s']:+.4f}" if r["phi_bulk_end"] else "n/a",
+               *(f"{r[k]:.4f}" if r[k] is not None else "n/a"
+                 for k in ("phi_surface_start", "phi_com_start")),
+               f"{r['dphi_com_gentle']:+.1e}" if r["dphi_com_gentle"] is not None else "n/a",
                *(f"{tau[k]:.0f}" if tau[k] else "n/a" for k in ("10", "100")),
                _ci(r["beta"], r["beta_ci95"]),
                _ci(r["alpha"], r["alpha_ci95"]),
