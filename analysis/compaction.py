@@ -18,14 +18,20 @@ def phi_column(taps: dict[str, np.ndarray]) -> str | None:
     return "phi_bulk" if "phi_bulk" in taps else "phi_surface" if "phi_surface" in taps else None
 
 
-def phi_s(taps: dict[str, np.ndarray], stage: str, initial: dict | None = None) -> float | None:
+#: The packing-fraction gauges of a tap table, as :func:`phi_s_gauges` reports them.
+GAUGES = ("phi_bulk", "phi_surface", "phi_com")
+
+
+def phi_s(taps: dict[str, np.ndarray], stage: str, initial: dict | None = None,
+          col: str | None = None) -> float | None:
     """Packing fraction reached when the probing stage starts.
 
     If the probing stage is the first one (no strong taps), that is the prepared pack's,
-    ``initial`` (summary.json), when known.
+    ``initial`` (summary.json), when known. ``col`` is the gauge (a column of the tap table);
+    default :func:`phi_column`.
     """
-    col = phi_column(taps)
-    if col is None or "stage" not in taps:
+    col = col or phi_column(taps)
+    if col is None or col not in taps or "stage" not in taps:
         return None
     st = np.asarray(taps["stage"]) == stage
     idx = np.nonzero(st)[0]
@@ -36,6 +42,17 @@ def phi_s(taps: dict[str, np.ndarray], stage: str, initial: dict | None = None) 
     i = idx[0] - 1 if idx[0] > 0 else idx[0]
     v = float(np.asarray(taps[col])[i])
     return v if np.isfinite(v) else None
+
+
+def phi_s_gauges(taps: dict[str, np.ndarray], stage: str, initial: dict | None = None
+                 ) -> dict[str, float | None]:
+    """phi_s by each gauge of :data:`GAUGES` the tap table holds (``None`` where it has none).
+
+    The three measure different things: the bulk box is a few dozen bead volumes on a small
+    window and its top follows the surface; the top surface is the experiment's camera; the
+    centre of mass counts every bead, the sparse layers at floor and walls included.
+    """
+    return {g: phi_s(taps, stage, initial, g) for g in GAUGES}
 
 
 def fit_compaction(taps: dict[str, np.ndarray], stage: str | None, label: str

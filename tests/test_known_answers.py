@@ -169,6 +169,10 @@ def test_fit_recovers_the_compaction_law_and_phi_s(synthetic):
         assert comp["knight"][name] == pytest.approx(value, rel=1e-4), name
     assert out["phi_s"] == pytest.approx(float(fits.knight_law(spec.n_pre, *spec.knight)),
                                          rel=1e-12)
+    # the gauge is named, and a gauge the tap table lacks is None, not a guess
+    assert out["phi_s_gauge"] == "phi_bulk"
+    assert out["phi_s_by_gauge"] == {"phi_bulk": out["phi_s"], "phi_surface": None,
+                                     "phi_com": None}
 
 
 def test_dem_contacts_refuses_a_fraction_above_one_and_counts_without_the_column(synthetic,

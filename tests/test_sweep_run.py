@@ -86,5 +86,9 @@ def test_sweep_runs_share_the_pack_and_fit_together(tmp_path, liggghts_bin, monk
         strong = [t for t in s["taps"] if t["stage"] == "compact"]
         expected = strong[-1]["phi_bulk"] if strong else s["initial"]["phi_bulk"]
         assert r["phi_s"] == pytest.approx(expected, rel=1e-12)
+        # and by the other two gauges, from the same rest state
+        for gauge in ("phi_surface", "phi_com"):
+            expected = strong[-1][gauge] if strong else s["initial"][gauge]
+            assert member["phi_s_by_gauge"][gauge] == pytest.approx(expected, rel=1e-12)
         assert r["n_rest_states"] == 7 >= aging.MIN_STATES
     assert (out / "figures" / "fit_exponents.png").is_file()

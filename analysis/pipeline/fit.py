@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 from taplab.analysis import aging, dws
-from taplab.analysis.compaction import fit_compaction, phi_s
+from taplab.analysis.compaction import fit_compaction, phi_column, phi_s, phi_s_gauges
 from taplab.analysis.figures import fit as fit_figures
 from taplab.analysis.pipeline import fit_trap, readers
 from taplab.workflow import store
@@ -205,6 +205,9 @@ def fit_run(root: str | Path, options: FitOptions | None = None) -> dict[str, An
             "decorrelation_rms_m": dws.decorrelation_rms(optics=optics),
             "n_rest_states": res.n_states,
             "phi_s": phi_s(taps, res.stage, initial if isinstance(initial, dict) else {}),
+            "phi_s_gauge": phi_column(taps),
+            "phi_s_by_gauge": phi_s_gauges(taps, res.stage,
+                                           initial if isinstance(initial, dict) else {}),
         }
         out.update(aging_block(res))
         comp, curve = fit_compaction(taps, res.stage, "this run")
