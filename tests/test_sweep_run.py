@@ -92,3 +92,25 @@ def test_sweep_runs_share_the_pack_and_fit_together(tmp_path, liggghts_bin, monk
             assert member["phi_s_by_gauge"][gauge] == pytest.approx(expected, rel=1e-12)
         assert r["n_rest_states"] == 7 >= aging.MIN_STATES
     assert (out / "figures" / "fit_exponents.png").is_file()
+
+    # one member alone, as a task of a job array over the sweep: into the sweep's directory
+    # layout, every stage from the cache the sweep filled, the same states bit for bit
+    alone = tmp_path / "alone"
+    assert main(["run", str(proto), "--out", str(alone), "--quiet", "--member", "taps=2",
+                 "--liggghts", liggghts_bin]) == 0
+    assert sorted(p.name for p in alone.iterdir()) == ["taps=2"]
+    with h5py.File(alone / "taps=2" / "run.h5") as a, h5py.File(out / "taps=2" / "run.h5") as b:
+        for key in a["states"]:
+            np.testing.assert_array_equal(a[f"states/{key}/particles/position"][()],
+                                          b[f"states/{key}/particles/position"][()])
+
+
+def test_an_unknown_sweep_member_exits_2_naming_the_labels(tmp_path, capsys):
+    from taplab.workflow.cli import main
+
+    proto = tmp_path / "sweep.toml"
+    proto.write_text(SWEEP)
+    assert main(["run", str(proto), "--out", str(tmp_path / "o"), "--member", "taps=5"]) == 2
+    err = capsys.readouterr().err
+    assert "--member" in err and "taps=5" in err and "taps=0, taps=2" in err
+    assert "Traceback" not in err and not (tmp_path / "o").exists()

@@ -34,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "number of cores")
     p.add_argument("--replica", type=int, default=None, metavar="K",
                    help="run only replica K of the set (one task of a cluster job array)")
+    p.add_argument("--member", default=None, metavar="LABEL",
+                   help="run only the sweep member LABEL (e.g. taps=20), into the sweep's "
+                   "directory (one task of a job array over a sweep)")
     p.add_argument("--liggghts", default=None, help="LIGGGHTS binary (default: $TAPLAB_LIGGGHTS "
                    "or 'liggghts' on PATH)")
     p.add_argument("--keep-dumps", action="store_true", help="keep the raw LIGGGHTS text dumps "
@@ -52,7 +55,7 @@ def main(args: argparse.Namespace) -> int:
     opts = RunOptions(np=args.np, binary=args.liggghts, keep_dumps=args.keep_dumps,
                       progress=not args.quiet)
     done = run_file(args.protocol, args.out, opts, replicas=args.replicas, jobs=args.jobs,
-                    only=args.replica, force_jobs=args.force_jobs)
+                    only=args.replica, force_jobs=args.force_jobs, member=args.member)
     for target, summary in done:
         last = summary["taps"][-1] if summary["taps"] else {}
         print(json.dumps({"out": str(target), "status": summary["status"],

@@ -342,7 +342,8 @@ def default_out(name: str, hashes: list[str]) -> Path:
 
 def run_file(name_or_path: str, out: Path | None = None, options: RunOptions | None = None,
              replicas: int = 1, jobs: int | None = None, only: int | None = None,
-             force_jobs: bool = False) -> list[tuple[Path, dict[str, Any]]]:
+             force_jobs: bool = False, member: str | None = None
+             ) -> list[tuple[Path, dict[str, Any]]]:
     """Run a protocol file (or shipped protocol): every variant of its sweep in ``OUT/LABEL``,
     and with ``replicas > 1`` every replica of each in ``.../replica=K``.
 
@@ -363,6 +364,9 @@ def run_file(name_or_path: str, out: Path | None = None, options: RunOptions | N
         first claims it, :func:`~taplab.workflow.stagecache.claim`; the others wait for it).
     only
         Run only replica ``only`` of each set (one task of a job array).
+    member
+        Run only the sweep member of this label (``taps=20``); the run directory is the one
+        of the whole sweep, so members run apart (tasks of a job array) land together.
     force_jobs
         Allow ``jobs x np`` above the number of cores.
 
@@ -382,6 +386,12 @@ def run_file(name_or_path: str, out: Path | None = None, options: RunOptions | N
     hashes = [p.run_hash() for _, proto, reps in members
               for p in ([q for _, q in reps] if reps else [proto])]
     out = out or default_out(base_name, hashes)
+    if member is not None:
+        labels = [label for label, _, _ in members]
+        if member not in labels:
+            raise InputError("--member", member, "a label of the protocol's sweep: "
+                             + (", ".join(labels) if labels != [""] else "it has no sweep"))
+        members = [m for m in members if m[0] == member]
     runs: list[tuple[Path, Protocol]] = []
     for label, proto, reps in members:
         target = out / label if label else out
