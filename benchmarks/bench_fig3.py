@@ -34,6 +34,9 @@ from taplab.analysis.pipeline.fit_sweep import describe_sweep, fit_sweep
 from taplab.workflow.errors import TaplabError
 from taplab.workflow.runner import RunOptions, run_file
 
+sys.path.insert(0, str(Path(__file__).parent))
+from table_aging import phi_start
+
 OUT = Path(__file__).resolve().parent / "out"
 
 
@@ -50,8 +53,8 @@ def _member_row(member: dict, out: Path) -> dict:
     F = [t["sliding_fraction"] for t in gentle if t.get("sliding_fraction") is not None]
     n_taps = len(summary["taps"])
     steps = sum(t["steps"] for t in summary["taps"])
-    first = gentle[0]["index"] if gentle else None
-    start = next((t for t in summary["taps"] if t["index"] == (first or 0) - 1), {})
+    fit = json.loads((run / "fit.json").read_text()) if (run / "fit.json").is_file() else None
+    start = phi_start(summary, fit, gentle[0]["index"]) if gentle else {}
     return {
         **member,
         "phi_bulk_end": gentle[-1]["phi_bulk"] if gentle else None,

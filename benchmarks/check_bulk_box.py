@@ -62,7 +62,7 @@ def rows(root: Path, stage: str) -> list[dict]:
     d = 2.0 * float(states[0][2].mean())
     vol = float(np.prod(np.diff(fixed, axis=1)))
     bead = 4.0 / 3.0 * np.pi * float(np.mean(states[0][2] ** 3))
-    out.append({"fixed_box_m": fixed.tolist(), "fixed_box_diameters":
+    out.append({"mean_diameter_m": d, "fixed_box_m": fixed.tolist(), "fixed_box_diameters":
                 (np.diff(fixed, axis=1).ravel() / d).tolist(),
                 "fixed_box_bead_volumes": vol / bead})
     return out
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, help="also write the rows here")
     a = ap.parse_args(argv)
     out = rows(a.run, a.stage)
-    d = 2.0 * 22.5e-6
+    d = out[-1]["mean_diameter_m"]
     print(f"{'tap':>5} {'h/d':>7} {'box top/d':>9} {'phi_bulk':>9} {'fixed box':>9} "
           f"{'phi_com':>9}")
     for r in out[:-1]:

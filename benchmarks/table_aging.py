@@ -42,7 +42,7 @@ def pack_row(run: Path) -> dict:
     resets = [t for t in taps if t["stage"] == "reset"]
     trap = fit["trap_model"]
     gamma = trap.get("hypotheses", {}).get("tau_tracks_inverse_F", {})
-    start = _state_before(taps, gentle[0]["index"])
+    start = phi_start(summary, fit, gentle[0]["index"])
     return {
         "phi_s": fit["phi_s"],
         # the same start by the camera's gauge and by the centre of mass (a bulk box of a few
@@ -65,10 +65,17 @@ def pack_row(run: Path) -> dict:
     }
 
 
-def _state_before(taps: list[dict], index: int) -> dict:
-    """The tap record just before tap ``index`` (the rest state the gentle taps start from)."""
-    before = [t for t in taps if t["index"] == index - 1]
-    return before[0] if before else {}
+def phi_start(summary: dict, fit: dict | None, index: int) -> dict:
+    """phi_bulk, phi_surface and phi_com of the rest state before tap ``index``.
+
+    From fit.json's ``phi_s_by_gauge`` when it has it, else from summary.json: the record of
+    tap ``index - 1``, or the prepared pack's (``initial``) when the stage starts at tap 1.
+    """
+    if fit and fit.get("phi_s_by_gauge"):
+        return fit["phi_s_by_gauge"]
+    if index <= 1:
+        return summary.get("initial") or {}
+    return next((t for t in summary["taps"] if t["index"] == index - 1), {})
 
 
 def _tau_ends(tau: dict) -> tuple | None:

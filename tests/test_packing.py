@@ -341,8 +341,8 @@ def test_phi_bulk_sampling_error_is_what_the_docstring_states():
 def test_phi_in_box_on_a_given_box_and_the_difference_of_two_states_in_it():
     """A box the caller fixes (off-centre, walled on every side) reads the pack's exact fraction,
     and the same box and seed on two states resolve one bead's volume: removing the bead
-    nearest the centre lowers phi by V_bead / V_box (~2e-3 here) to 10 % over seeds (measured:
-    within 3.5 % on 5 seeds), where two independent estimates would each be off by ~6e-4."""
+    nearest the centre lowers phi by V_bead / V_box (~2e-3 here) to 10 % on each of 3 seeds
+    (measured: within 3.5 % on 5), where two independent estimates would each be off by ~6e-4."""
     rng = np.random.default_rng(3)
     lx, ly, height = 10 * D, 10 * D, 16 * D
     p, r = jittered_fcc(rng, lx, ly, height)

@@ -8,6 +8,7 @@ import sys
 import threading
 import time
 
+import pytest
 from taplab.workflow import stagecache
 
 
@@ -39,17 +40,70 @@ def test_a_claimed_stage_is_computed_once_by_runs_side_by_side(tmp_path):
     assert len(inodes) == 1
 
 
-def test_a_claim_left_by_a_dead_holder_is_free(tmp_path):
-    """The lock is the operating system's: a holder that died holds nothing, so the next run
-    claims at once and, finding no stored stage, computes it itself."""
+def test_a_claim_held_by_a_process_that_dies_passes_to_the_waiter(tmp_path):
+    """The lock is the operating system's: the waiter is told it waits while another process
+    holds the claim, and gets it once that process is killed (it never released it)."""
     cache = tmp_path / "cache"
-    code = ("import sys, os; from pathlib import Path; from taplab.workflow import stagecache\n"
+    code = ("import sys, time; from pathlib import Path; from taplab.workflow import stagecache\n"
             "with stagecache.claim(Path(sys.argv[1]), 'k1'):\n"
-            "    os._exit(0)\n")
-    subprocess.run([sys.executable, "-c", code, str(cache)], check=True, timeout=60)
+            "    print('held', flush=True)\n"
+            "    time.sleep(120)\n")
+    holder = subprocess.Popen([sys.executable, "-c", code, str(cache)], stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        waited = []
+
+        def kill_the_holder() -> None:
+            waited.append(True)
+            holder.kill()
+
+        t0 = time.monotonic()
+        with stagecache.claim(cache, "k1", kill_the_holder):
+            assert not stagecache.fetch(cache, "k1", tmp_path / "stage")  # compute it here
+        assert waited == [True] and time.monotonic() - t0 < 30
+    finally:
+        holder.kill()
+        holder.wait(timeout=30)
+
+
+def test_a_claim_is_released_when_its_block_fails_and_needs_no_writable_cache(tmp_path):
+    cache = tmp_path / "cache"
+    with pytest.raises(RuntimeError), stagecache.claim(cache, "k2"):
+        raise RuntimeError("LIGGGHTS failed")
     waited = []
-    with stagecache.claim(cache, "k1", lambda: waited.append(1)):
-        assert not stagecache.fetch(cache, "k1", tmp_path / "stage")
-    assert waited == []
-    with stagecache.claim(None, "k1"):  # no cache: nothing to claim
+    with stagecache.claim(cache, "k2", lambda: waited.append(1)):
         pass
+    assert waited == []
+    # a cache root that cannot be a directory, and no cache at all: the block still runs
+    (tmp_path / "plain-file").write_text("")
+    ran = []
+    with stagecache.claim(tmp_path / "plain-file", "k2"):
+        ran.append(1)
+    with stagecache.claim(None, "k2"):
+        ran.append(2)
+    assert ran == [1, 2]
+
+
+def test_an_interrupted_set_stops_its_waiters(tmp_path):
+    """After stop_waiting (Ctrl-C on a set) a run waiting for a claimed stage gives up instead
+    of computing the stage once its holder has died."""
+    cache = tmp_path / "cache"
+    held, release = threading.Event(), threading.Event()
+
+    def hold() -> None:
+        with stagecache.claim(cache, "k3"):
+            held.set()
+            release.wait(30)
+
+    t = threading.Thread(target=hold)
+    t.start()
+    try:
+        assert held.wait(30)
+        stagecache.stop_waiting()
+        with pytest.raises(KeyboardInterrupt), stagecache.claim(cache, "k3"):
+            pass
+    finally:
+        stagecache.allow_waiting()
+        release.set()
+        t.join(30)

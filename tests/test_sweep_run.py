@@ -39,7 +39,8 @@ keep_contacts = "all"
 """
 
 
-def test_sweep_runs_share_the_pack_and_fit_together(tmp_path, liggghts_bin, monkeypatch):
+def test_sweep_runs_share_the_pack_and_fit_together(tmp_path, liggghts_bin, monkeypatch,
+                                                    capsys):
     from taplab.analysis import aging
     from taplab.workflow.cli import main
 
@@ -48,8 +49,12 @@ def test_sweep_runs_share_the_pack_and_fit_together(tmp_path, liggghts_bin, monk
     proto.write_text(SWEEP)
     out = tmp_path / "sweep"
     # the members side by side: the one preparation they share is computed by one of them
-    assert main(["run", str(proto), "--out", str(out), "--quiet", "--jobs", "2",
-                 "--force-jobs", "--liggghts", liggghts_bin]) == 0
+    # while the other waits (it says so), then links it
+    assert main(["run", str(proto), "--out", str(out), "--jobs", "2", "--force-jobs",
+                 "--liggghts", liggghts_bin]) == 0
+    err = capsys.readouterr().err
+    assert err.count("stage 0 (prepare): another run is computing it; waiting") == 1, err
+    assert err.count("stage 0 (prepare) reused from the stage cache") == 1, err
     runs = [out / "taps=0", out / "taps=2"]
     restart = [run / "stages" / "00-prepare" / "seg0000" / "end.restart" for run in runs]
     assert restart[0].stat().st_ino == restart[1].stat().st_ino  # one file, linked twice

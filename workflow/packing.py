@@ -121,8 +121,9 @@ def phi_in_box(position: np.ndarray, radius: np.ndarray, window: Window, bounds:
     """Solid fraction inside the box ``bounds`` ((3, 2), m), by jittered sampling.
 
     The estimator of :func:`phi_bulk` on a box given by the caller: the same box and seed on
-    two states of one pack compare them at the same sample points, so the sampling error of
-    their difference comes only from the beads that moved.
+    two states of the same beads (so the same mean diameter, which sets the grid) compare
+    them at the same sample points, so the sampling error of their difference comes only
+    from the beads that moved.
     """
     position = np.asarray(position, float)
     radius = np.asarray(radius, float)

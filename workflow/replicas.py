@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from taplab.workflow import store
+from taplab.workflow import stagecache, store
 from taplab.workflow.errors import InputError
 from taplab.workflow.layout import PARAMS
 from taplab.workflow.protocol import Prepare, Protocol, TapStage
@@ -111,11 +111,19 @@ def runs(root: Path) -> list[Path]:
     return [p for _, p in sorted(found)]
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity: a batch job's share, not the node's)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # no affinity on this platform
+        return os.cpu_count() or 1
+
+
 def check_jobs(jobs: int, np_ranks: int, force: bool, cores: int | None = None) -> None:
     """Refuse more LIGGGHTS ranks than cores (an oversubscribed core runs each rank slower)."""
     if jobs < 1:
         raise InputError("--jobs", jobs, "an integer >= 1")
-    cores = cores or os.cpu_count() or 1
+    cores = cores or usable_cores()
     if jobs * np_ranks > cores and not force:
         raise InputError("--jobs", jobs, f"<= {max(1, cores // np_ranks)} with --np "
                          f"{np_ranks} on {cores} cores (--jobs x --np ranks <= cores; "
@@ -147,6 +155,14 @@ class SetProgress:
             if self.bar is not None:
                 self.bar.update(n)
 
+    def note(self, text: str) -> None:
+        """A line above the bar (or on its own without one), unless the display is off."""
+        with self._lock:
+            if self.bar is not None:
+                self.bar.write(f"taplab: {text}", file=sys.stderr)
+            elif self.enabled:
+                print(f"taplab: {text}", file=sys.stderr, flush=True)
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
@@ -161,8 +177,9 @@ def run_set(runs: Sequence[tuple[Path, Protocol]], run_one: Callable[..., dict[s
     runs
         Run directories and their protocols.
     run_one
-        ``run_one(proto, out, on_tap)`` runs one protocol into ``out`` (resuming what is
-        finished) and returns its summary; ``on_tap(n)`` is to be called as taps finish.
+        ``run_one(proto, out, on_tap, on_note)`` runs one protocol into ``out`` (resuming
+        what is finished) and returns its summary; ``on_tap(n)`` is to be called as taps
+        finish, ``on_note(text)`` with what the run has to say (shown above the set's bar).
     jobs
         Runs at a time (each one LIGGGHTS process, of its own ``--np`` ranks).
     progress
@@ -180,10 +197,11 @@ def run_set(runs: Sequence[tuple[Path, Protocol]], run_one: Callable[..., dict[s
             count[0] += n
             bar.add(n)
 
-        summary = run_one(proto, out, on_tap)
+        summary = run_one(proto, out, on_tap, bar.note)
         bar.add(max(0, planned_taps(proto) - count[0]))  # finished before, or stopped early
         return summary
 
+    stagecache.allow_waiting()
     try:
         with ThreadPoolExecutor(max_workers=jobs) as pool:
             futures = [pool.submit(one, out, proto) for out, proto in runs]
@@ -192,6 +210,11 @@ def run_set(runs: Sequence[tuple[Path, Protocol]], run_one: Callable[..., dict[s
                 try:
                     results.append(fut.result())
                 except BaseException as exc:  # re-raised once the others have ended
+                    if isinstance(exc, KeyboardInterrupt):
+                        # start nothing more: no queued run, no wait for a claimed stage
+                        stagecache.stop_waiting()
+                        for later in futures:
+                            later.cancel()
                     first_error = first_error or exc
                     results.append({})
     finally:

@@ -57,6 +57,7 @@ class RunOptions:
     max_segments: int | None = None  # stop after this many new segments (tests, debugging)
     use_cache: bool = True  # reuse finished stages shared with other runs (stagecache)
     on_tap: Callable[[int], None] | None = None  # told of every tap done (a shared display)
+    on_note: Callable[[str], None] | None = None  # told what the run says (a shared display)
 
 
 def file_digest(path: Path) -> dict[str, Any]:
@@ -84,10 +85,12 @@ def check_restart(path: Path) -> None:
 
 class _Progress:
     def __init__(self, total: int, enabled: bool,
-                 on_tap: Callable[[int], None] | None = None):
+                 on_tap: Callable[[int], None] | None = None,
+                 on_note: Callable[[str], None] | None = None):
         self.bar = None
         self.enabled = enabled
         self.on_tap = on_tap
+        self.on_note = on_note
         if enabled:
             from tqdm import tqdm
 
@@ -109,7 +112,11 @@ class _Progress:
             self.on_tap(n)
 
     def note(self, text: str) -> None:
-        if self.bar is None and self.enabled:
+        if self.on_note is not None:
+            self.on_note(text)
+        elif self.bar is not None:
+            self.bar.write(f"taplab: {text}", file=sys.stderr)
+        elif self.enabled:
             print(f"taplab: {text}", file=sys.stderr, flush=True)
 
     def close(self) -> None:
@@ -160,7 +167,8 @@ class Runner:
                 return rebuilt if SUMMARY in broken else old
             diskspace.check(self.proto, self.layout.root, self.options.keep_dumps)
             planned = sum(s.taps for s in self.proto.stages if isinstance(s, TapStage))
-            progress = _Progress(planned, self.options.progress, self.options.on_tap)
+            progress = _Progress(planned, self.options.progress, self.options.on_tap,
+                                 self.options.on_note)
             try:
                 complete = self._run_stages(progress)
             finally:
@@ -393,22 +401,29 @@ def run_file(name_or_path: str, out: Path | None = None, options: RunOptions | N
                              + (", ".join(labels) if labels != [""] else "it has no sweep"))
         members = [m for m in members if m[0] == member]
     runs: list[tuple[Path, Protocol]] = []
+    manifests: list[tuple[Path, Protocol]] = []
     for label, proto, reps in members:
         target = out / label if label else out
         if reps is None:
             runs.append((target, proto))
             continue
-        rep.write_manifest(target, proto, replicas)
+        manifests.append((target, proto))
         runs.extend((target / rlabel, rproto) for k, (rlabel, rproto) in enumerate(reps, 1)
                     if only is None or only == k)
-    cores = os.cpu_count() or 1
+    cores = rep.usable_cores()
     jobs = jobs if jobs is not None else max(1, min(len(runs), cores // options.np))
     rep.check_jobs(jobs, options.np, force_jobs, cores)
+    for target, proto in manifests:  # written once every option is known to be valid
+        rep.write_manifest(target, proto, replicas)
     shared = jobs > 1 or len(runs) > 1
 
-    def run_one(proto: Protocol, target: Path, on_tap: Callable[[int], None]) -> dict:
+    def run_one(proto: Protocol, target: Path, on_tap: Callable[[int], None],
+                on_note: Callable[[str], None]) -> dict:
+        name = str(target.relative_to(out)) if target != out else target.name
         opts = dataclasses.replace(options, progress=options.progress and not shared,
-                                   on_tap=on_tap)
+                                   on_tap=on_tap,
+                                   on_note=(lambda text: on_note(f"{name}: {text}"))
+                                   if shared else None)
         return Runner(proto, target, opts).run()
 
     summaries = rep.run_set(runs, run_one, jobs, progress=options.progress and shared)

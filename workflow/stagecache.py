@@ -9,8 +9,9 @@ else ``~/.cache/taplab/stages``. Files are hard-linked when cache and run share 
 Runs side by side that need the same unfinished stage (the members of a sweep share their
 preparation) would each compute it. :func:`claim` makes that stage's computation exclusive:
 the first run to claim the key computes and stores it, the others wait on the lock, then
-fetch it. The lock is an ``flock`` on a file beside the entry, so the operating system
-releases it when its holder dies; a waiter that then finds no entry computes the stage itself.
+fetch it. The lock is an ``flock`` on a file beside the entry (and, for the threads of one
+process, a thread lock), so the operating system releases it when its holder dies; a waiter
+that then finds no entry computes the stage itself.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import hashlib
 import os
 import shutil
 import threading
+import time
 from collections.abc import Callable, Iterator
 from importlib import resources
 from pathlib import Path
@@ -48,6 +50,54 @@ def cache_root() -> Path | None:
     return Path(base) / "taplab" / "stages"
 
 
+#: How often a run waiting on a claim looks again (s): a claim is held for minutes to hours.
+POLL_S = 0.5
+
+# Threads of one process claim through these first: on some network file systems Linux turns
+# flock into a POSIX lock, which belongs to the process, so threads would not exclude each other.
+_THREAD_LOCKS: dict[str, threading.Lock] = {}
+_GUARD = threading.Lock()
+_STOP = threading.Event()
+
+
+def stop_waiting() -> None:
+    """Make every run of this process that waits on a claim give up (an interrupted set)."""
+    _STOP.set()
+
+
+def allow_waiting() -> None:
+    """Undo :func:`stop_waiting` (a new set of runs starts)."""
+    _STOP.clear()
+
+
+def _wait(try_once: Callable[[], bool], note: Callable[[], None]) -> None:
+    """Call ``try_once`` until it succeeds; ``note`` before the first wait."""
+    if try_once():
+        return
+    note()
+    while not try_once():
+        if _STOP.is_set():
+            raise KeyboardInterrupt("stopped waiting for a stage another run computes")
+        time.sleep(POLL_S)
+
+
+def _try_flock(fd: int) -> bool:
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    return True
+
+
+def _open_lock(path: Path) -> int | None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # flock works on a read-only descriptor: a lock file another user made still serves
+        return os.open(path, os.O_RDONLY | os.O_CREAT, 0o666)
+    except OSError:
+        return None
+
+
 @contextlib.contextmanager
 def claim(root: Path | None, key: str, on_wait: Callable[[], None] | None = None
           ) -> Iterator[None]:
@@ -60,31 +110,41 @@ def claim(root: Path | None, key: str, on_wait: Callable[[], None] | None = None
     key
         The stage's hash (:meth:`~taplab.workflow.protocol.Protocol.stage_hash`).
     on_wait
-        Called once, before blocking, when another run (process or thread) holds the claim.
+        Called once, before waiting, when another run (process or thread) holds the claim.
 
-    Inside the block, :func:`fetch` first: a run that waited finds the stage stored.
+    Inside the block, :func:`fetch` first: a run that waited finds the stage stored. A cache
+    that cannot hold a lock file (read-only, full) or a file system without ``flock`` still
+    runs the block, claimed among this process's threads only. A waiter gives up with
+    ``KeyboardInterrupt`` after :func:`stop_waiting`.
     """
     if root is None:
         yield
         return
+    path = root / f".{key}-{code_key()}.lock"
+    with _GUARD:
+        tlock = _THREAD_LOCKS.setdefault(str(path), threading.Lock())
+    noted: list[bool] = []
+
+    def note() -> None:
+        if not noted and on_wait is not None:
+            on_wait()
+        noted.append(True)
+
+    _wait(lambda: tlock.acquire(blocking=False), note)
     try:
-        root.mkdir(parents=True, exist_ok=True)
-        fd = os.open(root / f".{key}-{code_key()}.lock", os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError:  # a read-only or full cache must not stop a run: compute unclaimed
-        yield
-        return
-    try:
+        fd = _open_lock(path)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            if on_wait is not None:
-                on_wait()
-            fcntl.flock(fd, fcntl.LOCK_EX)
-        except OSError:  # a file system without locks (some network mounts): compute unclaimed
-            pass
-        yield
+            if fd is not None:
+                try:
+                    _wait(lambda: _try_flock(fd), note)
+                except OSError:  # no locks on this file system (ENOLCK): threads only
+                    pass
+            yield
+        finally:
+            if fd is not None:
+                os.close(fd)  # closing the descriptor releases the lock
     finally:
-        os.close(fd)  # closing the descriptor releases the lock
+        tlock.release()
 
 
 def _link_tree(src: Path, dst: Path) -> None:
