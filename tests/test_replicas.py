@@ -81,7 +81,8 @@ def test_more_ranks_than_cores_are_refused_unless_forced():
 
 @pytest.mark.parametrize("argv,field", [
     (["--replicas", "0"], "--replicas"), (["--replicas", "2", "--replica", "3"], "--replica"),
-    (["--replicas", "2", "--jobs", "0"], "--jobs"), (["--replicas", "2", "--jobs", "4096"], "--jobs")])
+    (["--replicas", "2", "--jobs", "0"], "--jobs"),
+    (["--replicas", "2", "--jobs", "4096"], "--jobs")])
 def test_bad_replica_options_exit_2_naming_the_option(tmp_path, capsys, argv, field):
     (tmp_path / "p.toml").write_text(TOML)
     code = main(["run", str(tmp_path / "p.toml"), "--out", str(tmp_path / "o"), *argv])
