@@ -80,6 +80,19 @@ def test_a_run_the_disk_cannot_hold_is_refused_and_a_tight_one_warned(tmp_path, 
     diskspace.check(proto, tmp_path / "s", free_bytes=0)
 
 
+def test_a_set_is_checked_as_a_whole_before_its_first_run(tmp_path):
+    """Members side by side share the disk: two that each fit, but not together, are refused
+    (the second, against what the first leaves); room for both passes."""
+    proto = _proto(keep_particles="all")
+    need = diskspace.estimate(proto).total_bytes
+    runs = [(tmp_path / "a", proto), (tmp_path / "b", proto)]
+    with pytest.raises(ConfigError, match="not enough disk space") as err:
+        diskspace.check_set(runs, free_bytes=int(1.5 * need))
+    assert str(tmp_path / "b") in str(err.value)
+    diskspace.check_set(runs, free_bytes=int(2.5 * need))
+    diskspace.check_set([], free_bytes=0)
+
+
 @pytest.mark.liggghts
 def test_cli_refuses_a_full_disk_before_liggghts_starts(tmp_path, monkeypatch, capsys):
     # a full file system is simulated by the free space the check reads; LIGGGHTS is real

@@ -20,7 +20,7 @@ import math
 import os
 import shutil
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -185,6 +185,39 @@ def human(n: float) -> str:
     return f"{n:.1f} TB"  # pragma: no cover
 
 
+def _disabled() -> bool:
+    return os.environ.get("TAPLAB_DISK_CHECK", "").strip().lower() in ("off", "0", "no")
+
+
+def _need(est: Estimate, root: Path, keep_dumps: bool) -> int:
+    """Bytes still to write: the estimate less what ``root`` holds, at least the dumps."""
+    have = directory_bytes(root) if root.exists() else 0
+    return max(est.total_bytes - have, est.dump_bytes if not keep_dumps else 0)
+
+
+def _free(root: Path) -> int:
+    probe = Path(root)
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    return shutil.disk_usage(probe).free
+
+
+def check_set(runs: Sequence[tuple[Path, Protocol]], keep_dumps: bool = False,
+              free_bytes: int | None = None) -> None:
+    """:func:`check` for runs that will write side by side (a sweep, a replica set).
+
+    Each run is checked against the space the runs before it leave, so a set the disk cannot
+    hold is refused before its first run starts, not when its last one fills the disk.
+    Warnings are left to each run's own :func:`check`.
+    """
+    if _disabled() or not runs:
+        return
+    free = _free(runs[0][0]) if free_bytes is None else free_bytes
+    for root, proto in runs:
+        est = check(proto, root, keep_dumps, free_bytes=free, warn=lambda _text: None)
+        free -= _need(est, Path(root), keep_dumps)
+
+
 def check(proto: Protocol, root: Path, keep_dumps: bool = False, free_bytes: int | None = None,
           warn: Callable[[str], None] | None = None) -> Estimate:
     """Refuse (:class:`ConfigError`) a run the disk under ``root`` cannot hold; warn when tight.
@@ -210,16 +243,12 @@ def check(proto: Protocol, root: Path, keep_dumps: bool = False, free_bytes: int
         The estimate the decision was taken on.
     """
     est = estimate(proto, keep_dumps)
-    if os.environ.get("TAPLAB_DISK_CHECK", "").strip().lower() in ("off", "0", "no"):
+    if _disabled():
         return est
     root = Path(root)
-    have = directory_bytes(root) if root.exists() else 0
-    need = max(est.total_bytes - have, est.dump_bytes if not keep_dumps else 0)
+    need = _need(est, root, keep_dumps)
     if free_bytes is None:
-        probe = root
-        while not probe.exists() and probe != probe.parent:
-            probe = probe.parent
-        free_bytes = shutil.disk_usage(probe).free
+        free_bytes = _free(root)
     what = (f"{proto.name!r} needs about {human(need)} more in {root} ({est.n_particles} beads, "
             f"{est.particle_states} particle and {est.contact_states} contact states, "
             f"{est.segments} restart files)")
