@@ -1,7 +1,7 @@
 """The per-pack table of an analysed and fitted aging replica set or sweep (docs/results.md).
 
     .venv/bin/python benchmarks/table_aging.py /work/runs/aging-window/set
-    .venv/bin/python benchmarks/table_aging.py /work/runs/fig3-window
+    .venv/bin/python benchmarks/table_aging.py /work/runs/fig3-window [--markdown]
 
 Reads each member run of ``SET`` (``replica=K`` of a replica set, ``LABEL`` of a sweep;
 ``summary.json`` after ``taplab analyze``, ``fit.json`` after ``taplab fit``) and prints,
@@ -11,12 +11,14 @@ fraction F of the gentle taps binned in t_w (the gentle taps before the tap: 0, 
 dF/d ln t_w (least squares over the taps with t_w >= 1), the control's F_null, the packing
 change over the gentle and the reset taps, alpha, beta and x with their 95 % intervals, the
 trap model's own beta at that x, the exponent gamma of tau ~ F^-gamma, and tau at the first
-and last fitted t_w. Nothing is run.
+and last fitted t_w. ``--markdown`` prints one table row per pack instead (the columns of
+docs/results.md). Nothing is run.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -86,9 +88,14 @@ def _tau_ends(tau: dict) -> tuple | None:
 
 def members(root: Path) -> list[Path]:
     """The member runs under ``root``: its replicas, its sweep's labels, or both nested."""
-    found = sorted(p.parent for p in root.glob("*/summary.json"))
-    found += sorted(p.parent for p in root.glob("*/replica=*/summary.json"))
-    return found
+    found = [p.parent for p in root.glob("*/summary.json")]
+    found += [p.parent for p in root.glob("*/replica=*/summary.json")]
+    return sorted(found, key=_natural)
+
+
+def _natural(path: Path) -> list:
+    """Sort key reading the numbers of a path as numbers: taps=20 before taps=120."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", str(path))]
 
 
 def _bin(values: np.ndarray, tw: np.ndarray, b: tuple[int, int | None]) -> float:
@@ -97,19 +104,63 @@ def _bin(values: np.ndarray, tw: np.ndarray, b: tuple[int, int | None]) -> float
     return float(np.mean(values[sel])) if sel.any() else float("nan")
 
 
-def main() -> None:
-    root = Path(sys.argv[1])
+def _num(v, digits: int = 3, signed: bool = False) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "n/a"
+    return f"{v:+.1e}" if signed else f"{v:.{digits}f}"
+
+
+def _ci(pair) -> str:
+    value, ci = pair
+    if value is None:
+        return "n/a"
+    return f"{value:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else f"{value:.2f}"
+
+
+#: The columns of ``--markdown``: header, and the cell of a row.
+MARKDOWN = (
+    ("member", lambda name, r: name),
+    ("φ_s bulk / surface / com", lambda name, r: " / ".join(
+        _num(r[k]) for k in ("phi_s", "phi_s_surface", "phi_s_com"))),
+    ("Δφ_com gentle", lambda name, r: _num(r["dphi_gentle"], signed=True)),
+    ("F by t_w bin", lambda name, r: " → ".join(_num(f, 2) for f in r["F"])),
+    ("F_null", lambda name, r: _num(r["F_null"])),
+    ("β [95 %]", lambda name, r: _ci(r["beta"])),
+    ("α [95 %]", lambda name, r: _ci(r["alpha"])),
+    ("x [95 %]", lambda name, r: _ci(r["x"])),
+    ("particle-steps", lambda name, r: f"{r['particle_steps']:.2e}"),
+)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    markdown = "--markdown" in args
+    paths = [a for a in args if a != "--markdown"]
+    if len(paths) != 1:
+        print("usage: table_aging.py SET [--markdown]", file=sys.stderr)
+        return 2
+    root = Path(paths[0])
+    if markdown:
+        print("| " + " | ".join(h for h, _ in MARKDOWN) + " |")
+        print("|" + "---|" * len(MARKDOWN))
     for run in members(root):
-        print(run.relative_to(root))
+        name = str(run.relative_to(root))
         if not (run / "fit.json").is_file():
-            print("  not fitted yet: taplab analyze, then taplab fit")
+            print(f"| {name} | not fitted yet |" if markdown else
+                  f"{name}\n  not fitted yet: taplab analyze, then taplab fit")
             continue
         row = pack_row(run)
-        for message in row.pop("messages"):
+        messages = row.pop("messages")
+        if markdown:
+            print("| " + " | ".join(cell(name, row) for _, cell in MARKDOWN) + " |")
+            continue
+        print(name)
+        for message in messages:
             print(f"  note: {message}")
         for key, value in row.items():
             print(f"  {key:15s} {value}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
