@@ -8,7 +8,8 @@ Reads each member run of ``SET`` (``replica=K`` of a replica set, ``LABEL`` of a
 per pack: phi_s by the fit's gauge, by the top surface and by the centre of mass, the yield
 fraction F of the gentle taps binned in t_w (the gentle taps before the tap: 0, 1-9, 10-99,
 100-), the same for F(> 1 nm), the slope
-dF/d ln t_w (least squares over the taps with t_w >= 1), the control's F_null, the packing
+dF/d ln t_w (least squares over the taps with t_w >= 1), the control's F_null, how many
+null and gentle taps the relaxation cap ended with the pile still moving, the packing
 change over the gentle and the reset taps, alpha, beta and x with their 95 % intervals, the
 trap model's own beta at that x, the exponent gamma of tau ~ F^-gamma, and tau at the first
 and last fitted t_w. ``--markdown`` prints one table row per pack instead (the columns of
@@ -23,6 +24,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from taplab.workflow.rundata import RunData
 
 BINS = ((0, 0), (1, 9), (10, 99), (100, None))
 
@@ -52,6 +54,8 @@ def pack_row(run: Path) -> dict:
         "phi_s_surface": start.get("phi_surface"), "phi_s_com": start.get("phi_com"),
         "F": [_bin(f, tw, b) for b in BINS], "F_1nm": [_bin(f1, tw, b) for b in BINS],
         "dF_dlntw": slope, "F_null": nulls[-1]["sliding_fraction"],
+        # taps the relaxation cap ended with the pile moving: a pack not at rest
+        "not_quiet_null_gentle": (_not_quiet(run, nulls), _not_quiet(run, gentle)),
         "dphi_gentle": gentle[-1]["phi_com"] - nulls[-1]["phi_com"],
         "dphi_reset": resets[-1]["phi_com"] - gentle[-1]["phi_com"] if resets else None,
         # a value the fit could not measure is None (fit.json's messages say why)
@@ -65,6 +69,16 @@ def pack_row(run: Path) -> dict:
         "particle_steps": summary["n_particles"] * sum(t["steps"] for t in taps),
         "messages": fit.get("messages", []),
     }
+
+
+def _not_quiet(run: Path, taps: list[dict]) -> int:
+    """How many of ``taps`` ended with the pile still moving (summary.json's ``quiet``; for a
+    summary written before that key, the same test on the kinetic energy)."""
+    if all("quiet" in t for t in taps):
+        return sum(t["quiet"] is False for t in taps)
+    with RunData(run) as data:
+        quiet = data.protocol().scene.quiet_energy()
+    return sum(t["kinetic_energy_J"] >= quiet for t in taps)
 
 
 def phi_start(summary: dict, fit: dict | None, index: int) -> dict:
@@ -125,6 +139,8 @@ MARKDOWN = (
     ("Δφ_com gentle", lambda name, r: _num(r["dphi_gentle"], signed=True)),
     ("F by t_w bin", lambda name, r: " → ".join(_num(f, 2) for f in r["F"])),
     ("F_null", lambda name, r: _num(r["F_null"])),
+    ("not at rest: null / gentle taps", lambda name, r: " / ".join(
+        str(n) for n in r["not_quiet_null_gentle"])),
     ("β [95 %]", lambda name, r: _ci(r["beta"])),
     ("α [95 %]", lambda name, r: _ci(r["alpha"])),
     ("x [95 %]", lambda name, r: _ci(r["x"])),

@@ -26,8 +26,21 @@ def test_run_writes_summary_h5_and_every_tap(tiny_run):
         assert {"index", "stage", "amplitude_m", "gamma", "phi_surface", "phi_bulk",
                 "sliding_fraction"} <= set(t)
         assert t["gamma"] == pytest.approx(proto.scene.vibration.gamma(t["amplitude_m"]))
+    # quiet is the deck's own test: a tap ended by the relaxation cap ran the most steps of
+    # its stage (the same drive, then every check), a quiet one fewer
+    assert all(isinstance(t["quiet"], bool) for t in s["taps"])
+    for entry in s["stages"][1:]:
+        mine = [t for t in s["taps"] if t["stage_index"] == entry["index"]]
+        capped = {t["steps"] for t in mine if not t["quiet"]}
+        assert len(capped) <= 1
+        if capped:
+            assert all(t["steps"] < min(capped) for t in mine if t["quiet"])
+        assert entry["taps_not_quiet"] == sum(not t["quiet"] for t in mine)
+        for t in mine:
+            assert t["quiet"] == (t["kinetic_energy_J"] < proto.scene.quiet_energy())
     with h5py.File(tiny_run / "run.h5") as h5:
         assert h5["taps/phi_surface"].attrs["units"] == "1"
+        assert set(h5["taps/quiet"][()]) <= {0.0, 1.0}
         st = h5["states/000003"]
         assert st["particles/position"].attrs["units"] == "m"
         assert st["pairs/force_normal"].attrs["units"] == "N"

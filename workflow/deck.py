@@ -128,7 +128,6 @@ def _common(proto: Protocol, stage_index: int, np_ranks: int, contacts: bool) ->
     n = scene.cell.count(b)
     rel = scene.relaxation
     check_steps = max(1, round(rel.check_interval_s / dt))
-    e_scale = scene.energy_scale()
     drag0 = f.drag_coefficient(b.diameter_m)
     pair_cols, pair_fmt = _columns(PAIR_KEYWORDS, "pgl")
     wall_cols, wall_fmt = _columns(WALL_KEYWORDS, "wgl")
@@ -155,7 +154,7 @@ def _common(proto: Protocol, stage_index: int, np_ranks: int, contacts: bool) ->
         "mesh_file": "cell.stl", "gravity": scene.gravity, "drag": drag0,
         "drag_scales": [(i + 1, float(di / b.diameter_m)) for i, di in enumerate(d)],
         "thermo_every": 1_000_000_000, "contacts": contacts,
-        "quiet": rel.quiet_ratio * e_scale * n,
+        "quiet": scene.quiet_energy(),
         "blowup": rel.blowup_ratio * kinetic_scale(proto, stage_index) * n,
         "check_steps": check_steps,
         "min_checks": max(1, math.ceil(rel.min_s / (check_steps * dt) - 1e-9)),

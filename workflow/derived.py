@@ -151,6 +151,10 @@ def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
     except Exception:  # pragma: no cover
         tver = "unknown"
     records = sorted({t["index"]: t for t in segs.records}.values(), key=lambda t: t["index"])
+    quiet = scene.quiet_energy()
+    for t in records:  # derived here, so runs recorded before the column have it too
+        ke = t.get("kinetic_energy_J")
+        t["quiet"] = None if ke is None else bool(ke < quiet)
     stages = []
     for i, st in enumerate(proto.stages):
         mine = [t for t in records if t["stage_index"] == i]
@@ -165,6 +169,8 @@ def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
         if mine:
             entry["phi_surface_end"] = mine[-1]["phi_surface"]
             entry["phi_bulk_end"] = mine[-1]["phi_bulk"]
+            # a tap ended by the relaxation cap leaves a moving pile: a restless pack
+            entry["taps_not_quiet"] = sum(1 for t in mine if t["quiet"] is False)
         stages.append(entry)
     dt, steps_per_period = scene.timestep()
     return {

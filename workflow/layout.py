@@ -14,7 +14,8 @@ A run directory ``RUN/`` holds::
 
     /                  attrs: taplab_version, liggghts_version, params_json, run_hash
     /taps/             one row per tap, in order: index, stage, amplitude_m, gamma,
-                       phi_surface, phi_bulk, kinetic_energy_J, steps, sliding_fraction
+                       phi_surface, phi_bulk, kinetic_energy_J, steps, sliding_fraction,
+                       quiet (1: at rest after the tap; 0: the relaxation cap ended it)
     /states/TTTTTT/    a kept rest state after tap TTTTTT (000000 = before the first tap)
         attrs: tap, stage, timestep, time_s
         particles/     id (int64), type (int32), position (n,3) m, radius (n,) m, velocity (n,3) m/s

@@ -379,6 +379,15 @@ class Scene:
         """m g' d of a mean bead (J): the unit of the quiet and blow-up thresholds."""
         return self.beads.mass_kg * self.gravity * self.beads.diameter_m
 
+    def quiet_energy(self) -> float:
+        """Kinetic energy (J) below which the pile is at rest after a tap (the deck's test).
+
+        A relaxation ends at the first check below it, or at the cap ``relaxation.max_s``
+        with the pile still moving: a tap whose final kinetic energy is not below it was
+        ended by the cap.
+        """
+        return self.relaxation.quiet_ratio * self.energy_scale() * self.cell.count(self.beads)
+
     def derived(self) -> dict[str, object]:
         dt, n = self.timestep()
         b = self.beads
