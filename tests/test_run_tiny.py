@@ -38,6 +38,21 @@ def test_run_writes_summary_h5_and_every_tap(tiny_run):
         assert entry["taps_not_quiet"] == sum(not t["quiet"] for t in mine)
         for t in mine:
             assert t["quiet"] == (t["kinetic_energy_J"] < proto.scene.quiet_energy())
+
+
+def test_a_summary_written_before_quiet_gets_it_when_read(tiny_run, tmp_path):
+    import shutil
+
+    from taplab.workflow.rundata import RunData
+
+    copy = tmp_path / "run"
+    shutil.copytree(tiny_run, copy, symlinks=True)
+    s = json.loads((copy / "summary.json").read_text())
+    want = [t["quiet"] for t in s["taps"]]
+    for t in s["taps"]:
+        del t["quiet"]
+    (copy / "summary.json").write_text(json.dumps(s))
+    assert [t["quiet"] for t in RunData(copy).summary["taps"]] == want
     with h5py.File(tiny_run / "run.h5") as h5:
         assert h5["taps/phi_surface"].attrs["units"] == "1"
         assert set(h5["taps/quiet"][()]) <= {0.0, 1.0}

@@ -142,6 +142,15 @@ def version_from_logs(segs: Segments) -> str:
     return "unknown"
 
 
+def mark_quiet(records: list[dict[str, Any]], quiet_energy: float) -> None:
+    """Set each tap record's ``quiet``: whether its final kinetic energy is below the deck's
+    quiet threshold (:meth:`~taplab.workflow.scene.Scene.quiet_energy`), i.e. whether the pile
+    came to rest before the relaxation cap. ``None`` without a kinetic energy."""
+    for t in records:
+        ke = t.get("kinetic_energy_J")
+        t["quiet"] = None if ke is None else bool(ke < quiet_energy)
+
+
 def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
                liggghts_version: str, np: int) -> dict[str, Any]:
     """The content of ``summary.json``."""
@@ -151,10 +160,7 @@ def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
     except Exception:  # pragma: no cover
         tver = "unknown"
     records = sorted({t["index"]: t for t in segs.records}.values(), key=lambda t: t["index"])
-    quiet = scene.quiet_energy()
-    for t in records:  # derived here, so runs recorded before the column have it too
-        ke = t.get("kinetic_energy_J")
-        t["quiet"] = None if ke is None else bool(ke < quiet)
+    mark_quiet(records, scene.quiet_energy())
     stages = []
     for i, st in enumerate(proto.stages):
         mine = [t for t in records if t["stage_index"] == i]

@@ -338,6 +338,11 @@ class RunData:
                     self._rebuild({SUMMARY}, f"could not be read ({exc})")
                     data = store.read_json(path)
             self._summary = data if isinstance(data, dict) else {}
+            taps = self._summary.get("taps")
+            if taps and any("quiet" not in t for t in taps) and self.has_params:
+                # a summary written before taps said whether the pile came to rest
+                with contextlib.suppress(DataError):  # a hand-made run: no protocol
+                    derived.mark_quiet(taps, self.protocol().scene.quiet_energy())
         return self._summary
 
     def fit_json(self) -> dict[str, Any]:

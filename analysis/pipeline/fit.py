@@ -17,6 +17,7 @@ from taplab.analysis import aging, dws
 from taplab.analysis.compaction import fit_compaction, phi_column, phi_s, phi_s_gauges
 from taplab.analysis.figures import fit as fit_figures
 from taplab.analysis.pipeline import fit_trap, readers
+from taplab.analysis.rest_checks import rest_block
 from taplab.workflow import store
 from taplab.workflow.errors import ConfigError, DataError, InputError, TaplabError
 from taplab.workflow.layout import FIT
@@ -214,7 +215,12 @@ def fit_run(root: str | Path, options: FitOptions | None = None) -> dict[str, An
         out["compaction"] = comp
         trap = fit_trap.compare(contacts, out, opts.clock, opts.fit_time_scale)
         out["trap_model"] = trap.block
-        out["messages"] = messages + run.notes
+        try:
+            summary_taps = run.summary.get("taps") or []
+        except DataError:
+            summary_taps = []
+        out["at_rest"], rest_messages = rest_block(summary_taps, res.stage)
+        out["messages"] = messages + rest_messages + run.notes
         figures = (_figures(run.layout.figures, opts, res, out, curve, contacts, trap)
                    if opts.figures else [])
         out["figures"] = [str(p.relative_to(run.root)) for p in figures]
