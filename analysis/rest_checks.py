@@ -35,7 +35,9 @@ def rest_block(taps: list[dict[str, Any]], probe_stage: str | None
         the probe), ``at_rest`` (``None`` when the records predate ``quiet``).
     """
     probe = [t for t in taps if t.get("stage") == probe_stage]
-    if not probe or any(t.get("quiet") is None for t in probe):
+    if not probe:
+        return {"at_rest": None, "message": f"no {probe_stage} taps in summary.json"}, []
+    if any(t.get("quiet") is None for t in probe):
         return {"at_rest": None, "message": "summary.json has no per-tap 'quiet' (a run "
                 "recorded before taplab reported it)"}, []
     first = probe[0]["index"]

@@ -149,10 +149,11 @@ def main() -> None:
             result["bare_liggghts"][f"{e:g}"] = t
             print(f"E = {e:g}: one taplab tap {t['taplab_s']:.2f} s, bare LIGGGHTS "
                   f"{t['bare_s']:.2f} s, ratio {t['ratio']:.3f}", flush=True)
-    elif (OUT / "stiffness_reference.json").is_file():
-        # the timing against a bare run is measured once (--bare); a --collect keeps it
+    elif args.collect and (OUT / "stiffness_reference.json").is_file():
+        # the timing against a bare run is measured once (--bare); a --collect of the same
+        # window keeps it
         old = json.loads((OUT / "stiffness_reference.json").read_text())
-        if "bare_liggghts" in old:
+        if "bare_liggghts" in old and old.get("window_d") == args.window:
             result["bare_liggghts"] = old["bare_liggghts"]
     OUT.mkdir(exist_ok=True)
     (OUT / "stiffness_reference.json").write_text(json.dumps(result, indent=1))

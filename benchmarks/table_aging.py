@@ -55,7 +55,9 @@ def pack_row(run: Path) -> dict:
         "F": [_bin(f, tw, b) for b in BINS], "F_1nm": [_bin(f1, tw, b) for b in BINS],
         "dF_dlntw": slope, "F_null": nulls[-1]["sliding_fraction"],
         # taps the relaxation cap ended with the pile moving: a pack not at rest
-        "not_quiet_null_gentle": (_not_quiet(run, nulls), _not_quiet(run, gentle)),
+        "not_quiet_null_gentle": (_not_quiet(run, [t for t in nulls
+                                                    if t["index"] < gentle[0]["index"]]),
+                                  _not_quiet(run, gentle)),
         "dphi_gentle": gentle[-1]["phi_com"] - nulls[-1]["phi_com"],
         "dphi_reset": resets[-1]["phi_com"] - gentle[-1]["phi_com"] if resets else None,
         # a value the fit could not measure is None (fit.json's messages say why)
@@ -72,13 +74,11 @@ def pack_row(run: Path) -> dict:
 
 
 def _not_quiet(run: Path, taps: list[dict]) -> int:
-    """How many of ``taps`` ended with the pile still moving (summary.json's ``quiet``; for a
-    summary written before that key, the same test on the kinetic energy)."""
-    if all("quiet" in t for t in taps):
-        return sum(t["quiet"] is False for t in taps)
+    """How many of ``taps`` ended with the pile still moving (``quiet``, which RunData fills in
+    for a summary written before it)."""
     with RunData(run) as data:
-        quiet = data.protocol().scene.quiet_energy()
-    return sum(t["kinetic_energy_J"] >= quiet for t in taps)
+        quiet = {t["index"]: t.get("quiet") for t in data.summary.get("taps", [])}
+    return sum(quiet.get(t["index"]) is False for t in taps)
 
 
 def phi_start(summary: dict, fit: dict | None, index: int) -> dict:

@@ -89,8 +89,18 @@ def test_a_set_is_checked_as_a_whole_before_its_first_run(tmp_path):
     with pytest.raises(ConfigError, match="not enough disk space") as err:
         diskspace.check_set(runs, free_bytes=int(1.5 * need))
     assert str(tmp_path / "b") in str(err.value)
+    assert "left after the members before it" in str(err.value)
     diskspace.check_set(runs, free_bytes=int(2.5 * need))
     diskspace.check_set([], free_bytes=0)
+    # a finished member resumes to nothing and asks for nothing
+    from taplab.workflow.derived import DONE
+    from taplab.workflow.layout import RunLayout
+
+    for i, st in enumerate(proto.stages):
+        sdir = RunLayout(tmp_path / "a").stage_dir(i, st.kind)
+        sdir.mkdir(parents=True)
+        (sdir / DONE).write_text("")
+    diskspace.check_set(runs, free_bytes=int(1.5 * need))
 
 
 @pytest.mark.liggghts

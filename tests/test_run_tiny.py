@@ -26,18 +26,39 @@ def test_run_writes_summary_h5_and_every_tap(tiny_run):
         assert {"index", "stage", "amplitude_m", "gamma", "phi_surface", "phi_bulk",
                 "sliding_fraction"} <= set(t)
         assert t["gamma"] == pytest.approx(proto.scene.vibration.gamma(t["amplitude_m"]))
-    # quiet is the deck's own test: a tap ended by the relaxation cap ran the most steps of
-    # its stage (the same drive, then every check), a quiet one fewer
+    with h5py.File(tiny_run / "run.h5") as h5:
+        assert h5["taps/phi_surface"].attrs["units"] == "1"
+        assert set(h5["taps/quiet"][()]) <= {0.0, 1.0}
+        st = h5["states/000003"]
+        assert st["particles/position"].attrs["units"] == "m"
+        assert st["pairs/force_normal"].attrs["units"] == "N"
+        assert st["pairs/history"].attrs["units"] == "m"
+        assert len(st["particles/id"]) == s["n_particles"]
+        assert st["pairs/id_i"].dtype == np.int64
+
+
+def test_quiet_is_the_decks_own_end_of_the_relaxation(tiny_run):
+    """A tap is the drive (whole periods) then relaxation checks of check_steps each, between
+    min_checks and max_checks of them: a tap flagged not quiet ran every check (the cap ended
+    it), a quiet one at most that many. Counted from the step counts LIGGGHTS reports."""
+    s = json.loads((tiny_run / "summary.json").read_text())
+    proto = protocol.read("tiny")
+    sc = proto.scene
+    dt, nper = sc.timestep()
+    check = max(1, round(sc.relaxation.check_interval_s / dt))
+    max_checks = math.ceil(sc.relaxation.max_s / (check * dt) - 1e-9)
     assert all(isinstance(t["quiet"], bool) for t in s["taps"])
+    assert any(not t["quiet"] for t in s["taps"])  # the strong taps reach the cap
+    assert any(t["quiet"] for t in s["taps"])
+    for t in s["taps"]:
+        drive = nper * sum(ph.cycles for ph in sc.vibration.phases(t["amplitude_m"]))
+        checks, rest = divmod(t["steps"] - drive, check)
+        assert rest == 0 and 1 <= checks <= max_checks, t
+        if not t["quiet"]:
+            assert checks == max_checks, t
     for entry in s["stages"][1:]:
         mine = [t for t in s["taps"] if t["stage_index"] == entry["index"]]
-        capped = {t["steps"] for t in mine if not t["quiet"]}
-        assert len(capped) <= 1
-        if capped:
-            assert all(t["steps"] < min(capped) for t in mine if t["quiet"])
         assert entry["taps_not_quiet"] == sum(not t["quiet"] for t in mine)
-        for t in mine:
-            assert t["quiet"] == (t["kinetic_energy_J"] < proto.scene.quiet_energy())
 
 
 def test_a_summary_written_before_quiet_gets_it_when_read(tiny_run, tmp_path):
@@ -49,19 +70,15 @@ def test_a_summary_written_before_quiet_gets_it_when_read(tiny_run, tmp_path):
     shutil.copytree(tiny_run, copy, symlinks=True)
     s = json.loads((copy / "summary.json").read_text())
     want = [t["quiet"] for t in s["taps"]]
+    counts = [e.get("taps_not_quiet") for e in s["stages"]]
     for t in s["taps"]:
         del t["quiet"]
+    for e in s["stages"]:
+        e.pop("taps_not_quiet", None)
     (copy / "summary.json").write_text(json.dumps(s))
-    assert [t["quiet"] for t in RunData(copy).summary["taps"]] == want
-    with h5py.File(tiny_run / "run.h5") as h5:
-        assert h5["taps/phi_surface"].attrs["units"] == "1"
-        assert set(h5["taps/quiet"][()]) <= {0.0, 1.0}
-        st = h5["states/000003"]
-        assert st["particles/position"].attrs["units"] == "m"
-        assert st["pairs/force_normal"].attrs["units"] == "N"
-        assert st["pairs/history"].attrs["units"] == "m"
-        assert len(st["particles/id"]) == s["n_particles"]
-        assert st["pairs/id_i"].dtype == np.int64
+    read = RunData(copy).summary
+    assert [t["quiet"] for t in read["taps"]] == want
+    assert [e.get("taps_not_quiet") for e in read["stages"]] == counts
 
 
 def test_settled_pack_is_a_random_pack_carried_by_the_walls(tiny_run):

@@ -151,6 +151,19 @@ def mark_quiet(records: list[dict[str, Any]], quiet_energy: float) -> None:
         t["quiet"] = None if ke is None else bool(ke < quiet_energy)
 
 
+def mark_quiet_summary(summary: dict[str, Any], quiet_energy: float) -> None:
+    """:func:`mark_quiet` on a summary's taps, and each stage entry's ``taps_not_quiet``."""
+    taps = summary.get("taps") or []
+    mark_quiet(taps, quiet_energy)
+    if summary.get("initial"):  # the prepared pack: the preparation ends with the same test
+        mark_quiet([summary["initial"]], quiet_energy)
+    for entry in summary.get("stages") or []:
+        mine = [t for t in taps if t.get("stage_index") == entry.get("index")]
+        if mine:
+            # a tap ended by the relaxation cap leaves a moving pile: a restless pack
+            entry["taps_not_quiet"] = sum(1 for t in mine if t["quiet"] is False)
+
+
 def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
                liggghts_version: str, np: int) -> dict[str, Any]:
     """The content of ``summary.json``."""
@@ -160,7 +173,6 @@ def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
     except Exception:  # pragma: no cover
         tver = "unknown"
     records = sorted({t["index"]: t for t in segs.records}.values(), key=lambda t: t["index"])
-    mark_quiet(records, scene.quiet_energy())
     stages = []
     for i, st in enumerate(proto.stages):
         mine = [t for t in records if t["stage_index"] == i]
@@ -175,11 +187,9 @@ def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
         if mine:
             entry["phi_surface_end"] = mine[-1]["phi_surface"]
             entry["phi_bulk_end"] = mine[-1]["phi_bulk"]
-            # a tap ended by the relaxation cap leaves a moving pile: a restless pack
-            entry["taps_not_quiet"] = sum(1 for t in mine if t["quiet"] is False)
         stages.append(entry)
     dt, steps_per_period = scene.timestep()
-    return {
+    summary = {
         "protocol": proto.name, "run_hash": proto.run_hash(), "status": status,
         "n_particles": scene.cell.count(scene.beads),
         "wall_time_s": segs.liggghts_s + segs.ingest_s, "liggghts_time_s": segs.liggghts_s,
@@ -191,6 +201,8 @@ def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
                                                       "wall_load_N", "kinetic_energy_J")},
         "taps": records,
     }
+    mark_quiet_summary(summary, scene.quiet_energy())
+    return summary
 
 
 def write_h5(layout: RunLayout, proto: Protocol, segs: Segments,

@@ -24,7 +24,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from taplab.workflow import derived
 from taplab.workflow.errors import ConfigError
+from taplab.workflow.layout import RunLayout
 from taplab.workflow.protocol import Prepare, Protocol, TapStage
 
 #: bytes per row of a kept state in states.h5 (uncompressed HDF5 datasets, see ingest.py)
@@ -214,7 +216,13 @@ def check_set(runs: Sequence[tuple[Path, Protocol]], keep_dumps: bool = False,
         return
     free = _free(runs[0][0]) if free_bytes is None else free_bytes
     for root, proto in runs:
-        est = check(proto, root, keep_dumps, free_bytes=free, warn=lambda _text: None)
+        if derived.finished(RunLayout(Path(root)), proto):
+            continue  # resumes to nothing
+        try:
+            est = check(proto, root, keep_dumps, free_bytes=free, warn=lambda _text: None)
+        except ConfigError as exc:
+            raise ConfigError(f"{exc} (the space left after the members before it in the "
+                              "set)") from None
         free -= _need(est, Path(root), keep_dumps)
 
 

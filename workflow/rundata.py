@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from taplab.workflow import derived, layout, store
-from taplab.workflow.errors import DataError, InputError
+from taplab.workflow.errors import DataError, InputError, TaplabError
 from taplab.workflow.h5groups import Group, StateView, plain, text
 from taplab.workflow.layout import H5, SUMMARY, RunLayout
 from taplab.workflow.packing import Window
@@ -341,8 +341,10 @@ class RunData:
             taps = self._summary.get("taps")
             if taps and any("quiet" not in t for t in taps) and self.has_params:
                 # a summary written before taps said whether the pile came to rest
-                with contextlib.suppress(DataError):  # a hand-made run: no protocol
-                    derived.mark_quiet(taps, self.protocol().scene.quiet_energy())
+                # a hand-made run, or an old params.json today's inputs refuse: left as read
+                with contextlib.suppress(TaplabError):
+                    derived.mark_quiet_summary(self._summary,
+                                               self.protocol().scene.quiet_energy())
         return self._summary
 
     def fit_json(self) -> dict[str, Any]:
