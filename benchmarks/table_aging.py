@@ -31,7 +31,8 @@ BINS = ((0, 0), (1, 9), (10, 99), (100, None))
 
 def pack_row(run: Path) -> dict:
     """The numbers of one analysed and fitted replica."""
-    summary = json.loads((run / "summary.json").read_text())
+    with RunData(run) as data:  # summary.json, with quiet filled in for an older one
+        summary = data.summary
     fit = json.loads((run / "fit.json").read_text())
     taps = summary["taps"]
     gentle = [t for t in taps if t["stage"] == "gentle"]
@@ -55,9 +56,9 @@ def pack_row(run: Path) -> dict:
         "F": [_bin(f, tw, b) for b in BINS], "F_1nm": [_bin(f1, tw, b) for b in BINS],
         "dF_dlntw": slope, "F_null": nulls[-1]["sliding_fraction"],
         # taps the relaxation cap ended with the pile moving: a pack not at rest
-        "not_quiet_null_gentle": (_not_quiet(run, [t for t in nulls
-                                                    if t["index"] < gentle[0]["index"]]),
-                                  _not_quiet(run, gentle)),
+        "not_quiet_null_gentle": (_not_quiet([t for t in nulls
+                                              if t["index"] < gentle[0]["index"]]),
+                                  _not_quiet(gentle)),
         "dphi_gentle": gentle[-1]["phi_com"] - nulls[-1]["phi_com"],
         "dphi_reset": resets[-1]["phi_com"] - gentle[-1]["phi_com"] if resets else None,
         # a value the fit could not measure is None (fit.json's messages say why)
@@ -73,12 +74,9 @@ def pack_row(run: Path) -> dict:
     }
 
 
-def _not_quiet(run: Path, taps: list[dict]) -> int:
-    """How many of ``taps`` ended with the pile still moving (``quiet``, which RunData fills in
-    for a summary written before it)."""
-    with RunData(run) as data:
-        quiet = {t["index"]: t.get("quiet") for t in data.summary.get("taps", [])}
-    return sum(quiet.get(t["index"]) is False for t in taps)
+def _not_quiet(taps: list[dict]) -> int:
+    """How many of ``taps`` ended with the pile still moving."""
+    return sum(t.get("quiet") is False for t in taps)
 
 
 def phi_start(summary: dict, fit: dict | None, index: int) -> dict:
