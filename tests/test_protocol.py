@@ -7,7 +7,7 @@ import tomllib
 import pytest
 from taplab.workflow import protocol, schedule
 from taplab.workflow.cli import main
-from taplab.workflow.errors import InputError
+from taplab.workflow.errors import ConfigError, InputError
 
 BASE = {"stages": [{"kind": "prepare"}, {"kind": "gentle", "taps": 3}]}
 
@@ -154,6 +154,51 @@ def test_a_stage_of_zero_taps_is_a_valid_no_op(tmp_path, monkeypatch):
     assert [t["stage"] for t in s["taps"]] == ["gentle"]
 
 
+def test_until_quiet_belongs_to_a_rest_and_fits_inside_its_cap():
+    with pytest.raises(InputError, match=r"stages\[1\]\.until_quiet.*only for kind = 'null'"):
+        protocol.from_dict({"stages": [{"kind": "prepare"},
+                                       {"kind": "gentle", "taps": 4, "until_quiet": 2}]})
+    with pytest.raises(InputError, match=r"until_quiet.*<= taps = 3"):
+        protocol.from_dict({"stages": [{"kind": "prepare"},
+                                       {"kind": "null", "taps": 3, "until_quiet": 4}]})
+    rest = protocol.from_dict({"stages": [{"kind": "prepare"}, {
+        "kind": "null", "taps": 40, "until_quiet": 3, "check_every": 3,
+        "restart_every": 25}]}).stages[1]
+    assert rest.stops_early and rest.segment_taps == 3
+
+
+@pytest.mark.liggghts
+def test_a_rest_until_quiet_stops_at_the_first_check_after_enough_quiet_taps(tmp_path,
+                                                                           monkeypatch):
+    """After a strong tap the rest runs null taps until two in a row ended quiet by the deck's
+    own test (their final kinetic energy below the quiet threshold), then the next stage goes
+    on from there; the stop is read from the taps' own energies, whatever they are."""
+    from taplab.workflow.runner import Runner, RunOptions
+
+    monkeypatch.setenv("TAPLAB_CACHE", "off")
+    cap = 8
+    doc = {"scene": {"cell": {"window_x_diameters": 4.0, "window_y_diameters": 4.0,
+                              "fill_height_diameters": 3.0},
+                     "vibration": {"cycles": 1, "envelope": "hann"},
+                     "relaxation": {"max_s": 2e-3, "quiet_ratio": 1e-8}},
+           "stages": [{"kind": "prepare"},
+                      {"kind": "compact", "taps": 1, "amplitude_m": 3e-7},
+                      {"kind": "null", "taps": cap, "until_quiet": 2, "check_every": 1},
+                      {"kind": "gentle", "taps": 1}]}
+    proto = protocol.from_dict(doc)
+    s = Runner(proto, tmp_path / "r", RunOptions(progress=False)).run()
+    assert s["status"] == "complete"
+    rest = [t for t in s["taps"] if t["stage"] == "null"]
+    quiet = [t["kinetic_energy_J"] < proto.scene.quiet_energy() for t in rest]
+    assert [t["quiet"] for t in rest] == quiet
+    stop = next((n for n in range(2, cap + 1) if all(quiet[n - 2:n])), cap)
+    assert len(rest) == stop < cap  # a prepared pack comes to rest within a few taps
+    entry = s["stages"][2]
+    assert entry["until_quiet"] == 2 and entry["rested"] is True and entry["taps"] == stop
+    gentle = [t for t in s["taps"] if t["stage"] == "gentle"]
+    assert [t["index"] for t in gentle] == [1 + stop + 1]
+
+
 @pytest.mark.parametrize("name", ["default", "aging", "aging-window", "fig1-compaction",
                                   "fig3-window"])
 def test_shipped_taps_have_the_papers_peak_accelerations(name):
@@ -170,3 +215,28 @@ def test_shipped_taps_have_the_papers_peak_accelerations(name):
                 continue
             want = paper.gamma(50e-9 if st.kind == "gentle" else 300e-9)
             assert vib.gamma(st.amplitude_m) == pytest.approx(want, rel=1e-9), (st.kind,)
+
+
+def test_a_shipped_name_is_the_shipped_protocol_beside_a_directory_of_that_name(tmp_path,
+                                                                               monkeypatch):
+    (tmp_path / "fig3-window").mkdir()  # e.g. the run directory of `--out fig3-window`
+    monkeypatch.chdir(tmp_path)
+    assert protocol.resolve("fig3-window") == protocol.shipped()["fig3-window"]
+    (tmp_path / "mine").mkdir()
+    with pytest.raises(ConfigError):
+        protocol.resolve("mine")
+
+
+def test_a_key_added_later_keys_a_stage_only_when_set():
+    """until_quiet came after runs were keyed: at its default it must leave every stage key
+    and run hash as it was (the stage cache and resumable runs depend on them)."""
+    from taplab.workflow.fields import inputs_only
+
+    base = {"stages": [{"kind": "prepare"}, {"kind": "null", "taps": 6}]}
+    plain = protocol.from_dict(base)
+    assert "until_quiet" not in inputs_only(plain.stages[1])
+    base["stages"][1]["until_quiet"] = 2
+    rested = protocol.from_dict(base)
+    assert inputs_only(rested.stages[1])["until_quiet"] == 2
+    assert rested.stage_hash(1) != plain.stage_hash(1)
+    assert rested.stage_hash(0) == plain.stage_hash(0)

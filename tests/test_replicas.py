@@ -210,6 +210,15 @@ def test_a_replica_set_is_analysed_fitted_and_reported_as_a_set(tmp_path, straig
     assert fit["F_mean"] == pytest.approx(a.mean(axis=0), rel=1e-14, abs=0)
     assert fit["F_sem"] == pytest.approx(a.std(axis=0, ddof=1) / math.sqrt(2), rel=1e-12)
     assert fit["F_avg_mean"] == pytest.approx(a.mean(), rel=1e-14)
+    # each pack's controls verdict is carried into the set, and the passing means take only
+    # the packs that passed (this protocol has no null tap: its packs are at best unchecked)
+    verdicts = {k: json.loads((out / f"replica={k}" / "fit.json").read_text())["controls"]
+                ["passed"] for k in (1, 2)}
+    assert {m["replica"]: m["controls_passed"] for m in fit["members"]} == verdicts
+    assert None in verdicts.values() or False in verdicts.values()
+    p = fit["passing"]
+    assert sorted(p["replicas"] + p["failed"] + p["unchecked"]) == [1, 2]
+    assert p["replicas"] == [] and p["beta_n"] == 0
     # every quantity is either averaged or counted as missing, over both packs
     for name in ("phi_s", "alpha", "beta", "x"):
         assert fit[f"{name}_n"] + fit["missing"].get(name, 0) == 2

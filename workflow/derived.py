@@ -65,16 +65,49 @@ class Segments:
     liggghts_s: float = 0.0
     ingest_s: float = 0.0
     np: int | None = None
+    resettles: dict[int, dict[str, Any]] = field(default_factory=dict)
 
     def add(self, seg: Path, rec: dict[str, Any], prepare: bool = False) -> None:
         """Count one finished segment and its record (``prepare``: the preparation's)."""
         self.paths.append(seg)
+        resettle = rec.get("resettle") or _resettle_from_log(seg, rec)
+        if resettle is not None:
+            self.resettles[int(resettle["stage_index"])] = resettle
         self.records.extend(t for t in rec["taps"] if t["index"] > 0)
         self.liggghts_s += rec["liggghts_s"]
         self.ingest_s += rec["ingest_s"]
         self.np = rec.get("np", self.np)
         if prepare:
             self.initial = rec["taps"][0] if rec["taps"] else {}
+
+
+def _resettle_from_log(seg: Path, rec: dict[str, Any]) -> dict[str, Any] | None:
+    """The re-settle of a record written before records held it, from the segment's log.
+
+    Only a stage's first segment re-settles; its log holds the deck's printed line.
+    """
+    log = seg / "log.liggghts"
+    if seg.name != "seg0000" or not rec.get("taps") or not log.is_file():
+        return None
+    with open(log, errors="replace") as fh:
+        marks = [ln for ln in fh if ln.startswith(liggghts.MARK + "resettled")]
+    found = liggghts.parse_resettle_mark(marks)
+    return None if found is None else {"stage_index": rec["taps"][0].get("stage_index"),
+                                       **found}
+
+
+def resettle_entry(found: dict[str, Any] | None) -> dict[str, Any] | None:
+    """A stage entry's ``resettle``: the checks the re-settle took and its final energy."""
+    return None if found is None else {k: found[k] for k in ("checks", "kinetic_energy_J")}
+
+
+def fill_resettles(summary: dict[str, Any], layout: RunLayout, proto: Protocol) -> None:
+    """Give the stage entries of a summary written before they held it their ``resettle``."""
+    found = collect(layout, proto).resettles
+    for entry in summary.get("stages") or []:
+        i = entry.get("index")
+        if entry.get("kind") != "prepare" and "resettle" not in entry:
+            entry["resettle"] = resettle_entry(found.get(i))
 
 
 def protocol_of(params: dict[str, Any], source: str | None = None) -> Protocol:
@@ -158,6 +191,8 @@ def mark_quiet_summary(summary: dict[str, Any], quiet_energy: float) -> None:
     if summary.get("initial"):  # the prepared pack: the preparation ends with the same test
         mark_quiet([summary["initial"]], quiet_energy)
     for entry in summary.get("stages") or []:
+        if entry.get("resettle"):  # the re-settle after a modulus ramp: the same test
+            mark_quiet([entry["resettle"]], quiet_energy)
         mine = [t for t in taps if t.get("stage_index") == entry.get("index")]
         if mine:
             # a tap ended by the relaxation cap leaves a moving pile: a restless pack
@@ -184,6 +219,13 @@ def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
                 entry["target_phi"] = st.target_phi
                 last = mine[-1]["phi_surface"] if mine else None
                 entry["target_reached"] = bool(last is not None and last >= st.target_phi)
+            if st.until_quiet is not None:
+                entry["until_quiet"] = st.until_quiet
+                ke = [t["kinetic_energy_J"] for t in mine[-st.until_quiet:]]
+                entry["rested"] = bool(len(ke) == st.until_quiet
+                                       and all(e < scene.quiet_energy() for e in ke))
+        if isinstance(st, TapStage):  # None: the stage kept the previous stage's modulus
+            entry["resettle"] = resettle_entry(segs.resettles.get(i))
         if mine:
             entry["phi_surface_end"] = mine[-1]["phi_surface"]
             entry["phi_bulk_end"] = mine[-1]["phi_bulk"]

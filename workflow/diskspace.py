@@ -99,8 +99,8 @@ def _stage_counts(st: TapStage) -> tuple[int, int, int]:
     """(particle states, contact states, segments) of a tap stage, as the runner keeps them."""
     if st.taps == 0:
         return 0, 0, 0
-    targeted = st.kind == "compact" and st.target_phi is not None
-    seg_len = st.check_every if targeted else st.restart_every
+    targeted = st.stops_early
+    seg_len = st.segment_taps
     segments = math.ceil(st.taps / seg_len)
     ends = set(range(seg_len, st.taps, seg_len)) | {st.taps}
     kept_p = set(st.kept("particles")) | ends

@@ -20,7 +20,7 @@ T = TypeVar("T")
 
 def spec(default: Any, unit: str = "1", *, lo: float | None = None, hi: float | None = None,
          lo_open: bool = False, hi_open: bool = False, choices: tuple[Any, ...] | None = None,
-         doc: str = "", source: str = "") -> Any:
+         doc: str = "", source: str = "", added: bool = False) -> Any:
     """A dataclass field with unit, range and provenance in its metadata.
 
     Parameters
@@ -37,9 +37,12 @@ def spec(default: Any, unit: str = "1", *, lo: float | None = None, hi: float | 
         What the value means.
     source
         Where the default comes from (paper, a handbook value, a benchmark).
+    added
+        A key added after runs were keyed: at its default it stays out of the hashes
+        (:func:`inputs_only`), so every run and cached stage made before it keeps its key.
     """
     meta = {"unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open,
-            "choices": choices, "doc": doc, "source": source}
+            "choices": choices, "doc": doc, "source": source, "added": added}
     if isinstance(default, list):
         return dataclasses.field(default_factory=lambda: list(default), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -183,9 +186,13 @@ def to_dict(obj: Any) -> Any:
 
 
 def inputs_only(obj: Any) -> Any:
-    """Plain form of a dataclass tree without derived values (what the hash is taken of)."""
+    """Plain form of a dataclass tree without derived values (what the hash is taken of).
+
+    A field marked ``added`` (:func:`spec`) is left out while it holds its default.
+    """
     if dataclasses.is_dataclass(obj):
-        return {f.name: inputs_only(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {f.name: inputs_only(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                if not (f.metadata.get("added") and getattr(obj, f.name) == f.default)}
     if isinstance(obj, (list, tuple)):
         return [inputs_only(v) for v in obj]
     return obj

@@ -235,3 +235,18 @@ def parse_tap_mark(line: str) -> dict[str, float]:
     for key, val in zip(parts[::2], parts[1::2], strict=False):
         out[key] = int(val) if key in ("tap", "step") else float(val)
     return out
+
+
+def parse_resettle_mark(marks: list[str]) -> dict[str, float] | None:
+    """``TAPLAB resettled checks N ke K`` (the re-settle after a modulus ramp) -> its numbers.
+
+    Returns
+    -------
+    dict or None
+        ``{"checks": N, "kinetic_energy_J": K}``; ``None`` when the deck did not re-settle.
+    """
+    for line in marks:
+        parts = line.split()
+        if parts[1:2] == ["resettled"] and len(parts) >= 6:
+            return {"checks": int(parts[3]), "kinetic_energy_J": float(parts[5])}
+    return None

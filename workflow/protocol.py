@@ -71,7 +71,12 @@ class TapStage:
     taps: int = spec(10, lo=0, hi=10_000_000, doc="number of taps (for compact: the cap)")
     target_phi: float | None = spec(None, lo=0.3, hi=0.76, doc="compact only: stop once "
                                     "phi_surface >= target_phi (checked every check_every taps)")
-    check_every: int = spec(1, lo=1, hi=100000, doc="compact only: taps between phi checks")
+    check_every: int = spec(1, lo=1, hi=100000, doc="taps between the checks of target_phi "
+                            "(compact) or until_quiet (null)")
+    until_quiet: int | None = spec(None, lo=1, hi=10_000_000, doc="null only: stop once this "
+                                   "many taps in a row ended with the pile at rest (checked "
+                                   "every check_every taps; taps is the cap): a rest that "
+                                   "lasts as long as the pack creeps", added=True)
     keep_particles: str = spec("all", doc="schedule of kept particle states (see schedule.py)")
     keep_contacts: str = spec("all", doc="schedule of kept contact states")
     restart_every: int = spec(25, lo=1, hi=10_000_000, doc="taps per LIGGGHTS process: a "
@@ -88,11 +93,29 @@ class TapStage:
         if self.target_phi is not None and self.kind != "compact":
             raise InputError(f"{path}.target_phi", self.target_phi,
                              "only for kind = 'compact'", source)
+        if self.until_quiet is not None and self.kind != "null":
+            raise InputError(f"{path}.until_quiet", self.until_quiet,
+                             "only for kind = 'null' (a rest)", source)
+        if self.until_quiet is not None and self.until_quiet > self.taps:
+            raise InputError(f"{path}.until_quiet", self.until_quiet,
+                             f"<= taps = {self.taps} (the rest's cap)", source)
         if self.kind == "null" and self.amplitude_m != 0.0:
             raise InputError(f"{path}.amplitude_m", self.amplitude_m,
                              "0 for kind = 'null' (a null tap does not move the cell)", source)
         for name in ("keep_particles", "keep_contacts"):
             schedule.parse(getattr(self, name), max(self.taps, 1), f"{path}.{name}", source)
+
+    @property
+    def stops_early(self) -> bool:
+        """Whether the stage may end before ``taps``: a compaction to a target, a rest until
+        quiet. Its segments are then ``check_every`` taps long and each keeps its contacts."""
+        return (self.kind == "compact" and self.target_phi is not None) or \
+            (self.kind == "null" and self.until_quiet is not None)
+
+    @property
+    def segment_taps(self) -> int:
+        """Taps per LIGGGHTS process: ``check_every`` if the stage stops early."""
+        return self.check_every if self.stops_early else self.restart_every
 
     def kept(self, which: str) -> list[int]:
         """1-based taps of this stage whose particle or contact state is kept."""
@@ -299,13 +322,20 @@ def shipped() -> dict[str, Path]:
 
 
 def resolve(name_or_path: str) -> Path:
-    """A protocol file from a path, or the name of a shipped protocol."""
+    """A protocol file from a path, or the name of a shipped protocol.
+
+    A directory is never a protocol: ``taplab run fig3-window`` beside a run directory of that
+    name (``--out fig3-window``) still means the shipped protocol.
+    """
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    table = shipped()
+    if p.suffix == ".toml" or p.is_file() or (p.exists() and name_or_path not in table):
         if not p.exists():
             raise ConfigError(f"protocol file {p} does not exist")
+        if p.is_dir():
+            raise ConfigError(f"{p} is a directory, not a protocol file (.toml) "
+                              f"(shipped protocols: {', '.join(sorted(table))})")
         return p
-    table = shipped()
     if name_or_path in table:
         return table[name_or_path]
     raise ConfigError(f"no protocol file {name_or_path!r} and no shipped protocol of that name "

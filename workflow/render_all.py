@@ -26,8 +26,7 @@ def render(proto: Protocol, np_ranks: int = 1) -> dict[str, str]:
             continue
         if st.taps == 0:
             continue
-        targeted = st.kind == "compact" and st.target_phi is not None
-        seg_len = st.check_every if targeted else st.restart_every
+        seg_len = st.segment_taps
         a, b = taps_done + 1, taps_done + min(st.taps, seg_len)
         kp = [taps_done + t for t in st.kept("particles")] + [b]
         kc = [taps_done + t for t in st.kept("contacts")]

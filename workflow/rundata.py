@@ -339,12 +339,18 @@ class RunData:
                     data = store.read_json(path)
             self._summary = data if isinstance(data, dict) else {}
             taps = self._summary.get("taps")
-            if taps and any("quiet" not in t for t in taps) and self.has_params:
-                # a summary written before taps said whether the pile came to rest
-                # a hand-made run, or an old params.json today's inputs refuse: left as read
-                with contextlib.suppress(TaplabError):
-                    derived.mark_quiet_summary(self._summary,
-                                               self.protocol().scene.quiet_energy())
+            stages = self._summary.get("stages") or []
+            old_taps = taps and any("quiet" not in t for t in taps)
+            old_stages = any("resettle" not in e for e in stages if e.get("kind") != "prepare")
+            if (old_taps or old_stages) and self.has_params:
+                # a summary written before taps said whether the pile came to rest, or before
+                # stages said how their re-settle ended; a hand-made run, or an old
+                # params.json today's inputs refuse: left as read
+                with contextlib.suppress(TaplabError, OSError):
+                    proto = self.protocol()
+                    if old_stages:
+                        derived.fill_resettles(self._summary, self.layout, proto)
+                    derived.mark_quiet_summary(self._summary, proto.scene.quiet_energy())
         return self._summary
 
     def fit_json(self) -> dict[str, Any]:

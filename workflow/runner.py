@@ -212,8 +212,10 @@ class Runner:
                 return None
             return taps_done, seg / "end.restart"
         assert isinstance(st, TapStage) and restart is not None
-        targeted = st.kind == "compact" and st.target_phi is not None
-        seg_len = st.check_every if targeted else st.restart_every
+        targeted = st.stops_early
+        seg_len = st.segment_taps
+        quiet_energy = self.proto.scene.quiet_energy()
+        in_a_row = 0  # taps of this stage in a row, up to the last, that ended quiet
         kept_p = {taps_done + t for t in st.kept("particles")}
         kept_c = {taps_done + t for t in st.kept("contacts")}
         local, j = 0, 0
@@ -236,9 +238,16 @@ class Runner:
             restart = seg / "end.restart"
             local, j = b, j + 1
             last = rec["taps"][-1]
-            if targeted and (last.get("phi_surface") or 0.0) >= st.target_phi:
+            if st.target_phi is not None and (last.get("phi_surface") or 0.0) >= st.target_phi:
                 progress.note(f"compaction reached phi_surface = {last['phi_surface']:.4f} "
                               f">= {st.target_phi} after {local} taps")
+                progress.tap(st.taps - local)
+                break
+            for t in rec["taps"]:
+                in_a_row = in_a_row + 1 if t["kinetic_energy_J"] < quiet_energy else 0
+            if st.until_quiet is not None and in_a_row >= st.until_quiet:
+                progress.note(f"stage {i} ({st.kind}): the pile was at rest after "
+                              f"{in_a_row} taps in a row; rested {local} taps")
                 progress.tap(st.taps - local)
                 break
         return taps_done + local, restart
@@ -277,6 +286,13 @@ class Runner:
         rec = {"taps": taps, "liggghts_s": t1 - t0, "ingest_s": t2 - t1,
                "np": self.launcher.np, "states": os.path.exists(seg / "states.h5"),
                "restart": file_digest(seg / "end.restart")}
+        resettle = liggghts.parse_resettle_mark(result.marks)
+        if resettle is not None:
+            rec["resettle"] = {"stage_index": stage_index, **resettle}
+            if not resettle["kinetic_energy_J"] < self.proto.scene.quiet_energy():
+                progress.note(f"stage {stage_index} ({kind}): the re-settle after the modulus "
+                              f"ramp ended at its cap ({resettle['checks']} checks) with the "
+                              "pile still moving")
         store.write_json_atomic(record_path, rec)
         self._new_segments += 1
         self.done.add(seg, rec, prepare=stage is None)

@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 from taplab.analysis import aging, dws
 from taplab.analysis.compaction import fit_compaction, phi_column, phi_s, phi_s_gauges
+from taplab.analysis.controls import pack_controls
 from taplab.analysis.figures import fit as fit_figures
 from taplab.analysis.pipeline import fit_trap, readers
-from taplab.analysis.rest_checks import rest_block
 from taplab.workflow import store
 from taplab.workflow.errors import ConfigError, DataError, InputError, TaplabError
 from taplab.workflow.layout import FIT
@@ -217,10 +217,12 @@ def fit_run(root: str | Path, options: FitOptions | None = None) -> dict[str, An
         out["trap_model"] = trap.block
         try:
             summary_taps = run.summary.get("taps") or []
+            summary_stages = run.summary.get("stages") or []
         except DataError:
-            summary_taps = []
-        out["at_rest"], rest_messages = rest_block(summary_taps, res.stage)
-        out["messages"] = messages + rest_messages + run.notes
+            summary_taps, summary_stages = [], []
+        out["at_rest"], out["controls"], control_messages = pack_controls(
+            summary_taps, res.stage, summary_stages)
+        out["messages"] = messages + control_messages + run.notes
         figures = (_figures(run.layout.figures, opts, res, out, curve, contacts, trap)
                    if opts.figures else [])
         out["figures"] = [str(p.relative_to(run.root)) for p in figures]

@@ -7,7 +7,9 @@ keys of a plain sweep's rows (:mod:`taplab.analysis.pipeline.fit_sweep`) read as
 its packs, each with its ``*_sem`` and ``*_n`` (``phi_s``, ``alpha``, ``beta``,
 ``dsigma_over_sigma0``, ``F_avg``, ``tau_at_tw``). Figures: the members' mean tau(t_w)
 (``fit_tau_tw.png``), their mean phi(n) (``fit_compaction.png``) and alpha, beta against
-phi_s with pack-to-pack error bars (``fit_exponents.png``).
+phi_s with pack-to-pack error bars (``fit_exponents.png``). Each row's ``passing`` holds the
+same means over only the member's packs that passed every control, and ``passing_pooled`` the
+means over all such packs of the sweep.
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ def fit_replica_sweep(root: str | Path, options: FitOptions | None = None,
     sets = sweeps.replica_sets(root)
     if not sets:
         raise InputError("RUN", str(root), "a sweep directory holding replica sets")
-    rows, failed = [], []
+    rows, failed, passed = [], [], []
     for member in sets:
         say(f"=== {member}")
         try:
@@ -69,13 +71,16 @@ def fit_replica_sweep(root: str | Path, options: FitOptions | None = None,
                            "message": str(exc)})
             continue
         rows.append(row(member, out))
+        passed += [{**m, "pack": f"{sweeps.label(member)}/{m['dir']}"} for m in out["members"]
+                   if m.get("controls_passed") is True]
     if not rows:
         raise InputError("RUN", str(root), "a sweep with at least one replica set that can "
                          f"be fitted; none could: {failed[0]['message']}")
     phis = [r["phi_s"] for r in rows if r["phi_s"] is not None]
     doc: dict[str, Any] = {"sweep": str(root), "replicas": [r["replicas"] for r in rows],
                            "members": rows, "not_fitted": failed,
-                           "phi_s_range": [min(phis), max(phis)] if phis else None}
+                           "phi_s_range": [min(phis), max(phis)] if phis else None,
+                           "passing_pooled": pooled(passed)}
     doc["figures"] = [] if not opts.figures else [
         str(p.relative_to(root)) for p in _figures(root / "figures", rows)]
     store.write_json_atomic(root / FIT_JSON, doc)
@@ -94,7 +99,25 @@ def row(member: Path, out: dict[str, Any]) -> dict[str, Any]:
     r["tau_at_tw_sem"] = out["tau_at_tw_sem"]
     r["tau_at_tw_n"] = out["tau_at_tw_n"]
     r["tau_curve"] = {"t_w": out["tau_t_w"], "tau": out["tau_mean"], "tau_err": out["tau_sem"]}
+    p = out.get("passing") or {}
+    r["passing"] = {"replicas": p.get("replicas", []),
+                    **{k: p.get(f"{name}_{part}") for key, name in ROW_KEYS.items()
+                       for part, k in (("mean", key), ("sem", f"{key}_sem"), ("n", f"{key}_n"))}}
     return r
+
+
+def pooled(packs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Means over every pack of the sweep that passed every control, whatever its member.
+
+    Pooling packs of different members assumes the quantity does not depend on what the sweep
+    varies: read it beside the members' own means, never instead of them.
+    """
+    out: dict[str, Any] = {"packs": [p["pack"] for p in packs],
+                           "phi_s_range": [min(v), max(v)] if (v := [
+                               p["phi_s"] for p in packs if p["phi_s"] is not None]) else None}
+    out.update(rs.summarise({name: [p[name] for p in packs]
+                             for name in ("alpha", "beta", "x", "F_avg")}))
+    return out
 
 
 def describe_replica_sweep(out: dict[str, Any]) -> list[str]:
@@ -107,6 +130,18 @@ def describe_replica_sweep(out: dict[str, Any]) -> list[str]:
                      f", beta = {pm(q['beta'], 'beta')}, alpha = {pm(q['alpha'], 'alpha')}, "
                      f"x = {pm(q['dsigma_over_sigma0'], 'dsigma_over_sigma0')}, "
                      f"F = {pm(q['F_avg'], 'F_avg')}")
+        p = r.get("passing") or {}
+        if p.get("replicas") is not None and len(p["replicas"]) < r["replicas"]:
+            qp = {k: {f"{k}_{part}": p.get(k if part == "mean" else f"{k}_{part}")
+                      for part in ("mean", "sem", "n")} for k in ROW_KEYS}
+            lines.append(f"    passing every control: {len(p['replicas'])} of {r['replicas']} "
+                         f"packs" + (f": beta = {pm(qp['beta'], 'beta')}, alpha = "
+                                     f"{pm(qp['alpha'], 'alpha')}" if p["replicas"] else ""))
+    pool = out.get("passing_pooled") or {}
+    if pool.get("packs"):
+        lines.append(f"  pooled over the {len(pool['packs'])} packs passing every control ("
+                     + ", ".join(pool["packs"]) + "): " + ", ".join(
+                         f"{name} = {pm(pool, name)}" for name in ("beta", "alpha", "x")))
     return lines
 
 

@@ -16,6 +16,9 @@ does (``SET/replica=K/fit.json``), then writes ``SET/fit.json``::
     tau_at_tw_mean, _sem, _n
                         the same at t_w = 10, 100 (as a sweep's rows), keyed "10", "100"
     missing             per quantity, how many replicas had no value (left out, not guessed)
+    passing             the same NAME_mean, _sem, _n over only the replicas whose fit.json
+                        ``controls.passed`` is true (taplab.analysis.controls), with their
+                        numbers (``replicas``) and those that failed or could not be checked
     figures             SET/figures/replicas_yield_fraction.png, replicas_fit_tau_tw.png,
                         replicas_compaction.png
 
@@ -153,6 +156,26 @@ def aggregate(rows: list[dict[str, Any]], runs: list[ReplicaRun],
     values.update({f"tau_at_tw[{t}]": [r["tau_at_tw"][str(t)] for r in rows]
                    for t in TW_COMPARE})
     out["missing"] = rs.missing(values)
+    out["passing"] = passing(rows)
+    return out
+
+
+def passing(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Means and pack-to-pack errors over the replicas that passed every control.
+
+    A pack that failed a control (``controls_passed`` false) or could not be checked
+    (``None``) is left out and named: its exponents measure more than the taps.
+    """
+    ok = [r for r in rows if r.get("controls_passed") is True]
+    out: dict[str, Any] = {
+        "replicas": [r["replica"] for r in ok],
+        "failed": [r["replica"] for r in rows if r.get("controls_passed") is False],
+        "unchecked": [r["replica"] for r in rows if r.get("controls_passed") is None]}
+    out.update(rs.summarise({name: [r[name] for r in ok] for name, _ in SCALARS}))
+    for part in ("mean", "sem", "n"):
+        out[f"tau_at_tw_{part}"] = {
+            str(t): getattr(rs.spread([r["tau_at_tw"][str(t)] for r in ok]), part)
+            for t in TW_COMPARE}
     return out
 
 
@@ -180,6 +203,14 @@ def describe_replica_set(out: dict[str, Any]) -> list[str]:
         lines.append(f"  {name} = {pm(out, name)}  ({what})")
     tau = ", ".join(f"{t}: {pm(out, 'tau_at_tw', t)}" for t in out["tau_at_tw_mean"])
     lines.append(f"  tau at t_w = {tau}")
+    p = out.get("passing")
+    if p is not None:
+        left = ", ".join(f"replica={k}" for k in p["failed"] + p["unchecked"])
+        lines.append(f"  over the {len(p['replicas'])} packs passing every control"
+                     + (f" (left out: {left})" if left else "") + ": "
+                     + ", ".join(f"{name} = {pm(p, name)}" for name in ("beta", "alpha", "x"))
+                     if p["replicas"] else "  no pack passed every control (see each "
+                     "replica's fit.json 'controls')")
     if out["not_fitted"]:
         lines.append("  not fitted: " + ", ".join(f"replica={m['replica']}"
                                                   for m in out["not_fitted"]))

@@ -167,6 +167,7 @@ def member_row(run: ReplicaRun | None, fit: dict[str, Any] | None, replica: int,
     for key in ("alpha", "beta", "x"):
         row[key] = v[key]
     row["tau_at_tw"] = {str(t): tau_at(v["tau"], t) for t in TW_COMPARE}
+    row["controls_passed"] = ((fit or {}).get("controls") or {}).get("passed")
     if message:
         row["message"] = message
     return row

@@ -1,0 +1,105 @@
+"""The controls of fit.json, on tap records built here (the real runs' quiet flags are
+checked against the deck's own relaxation in tests/test_run_tiny.py)."""
+
+from __future__ import annotations
+
+import pytest
+from taplab.analysis.controls import (
+    MAX_GENTLE_DPHI,
+    MAX_NOT_QUIET,
+    MAX_NULL_RATIO,
+    pack_controls,
+    rest_block,
+)
+from taplab.analysis.pipeline.fit_replicas import passing
+
+
+def _taps(null_quiet: list[bool], probe_quiet: list[bool]) -> list[dict]:
+    kinds = [("null", q) for q in null_quiet] + [("gentle", q) for q in probe_quiet]
+    return [{"index": i + 1, "stage": k, "quiet": q} for i, (k, q) in enumerate(kinds)]
+
+
+def test_a_pack_at_rest_passes_and_a_restless_one_is_named():
+    n = 100
+    limit = int(MAX_NOT_QUIET * n)
+    block, messages = rest_block(_taps([False, True], [False] * limit + [True] * (n - limit)),
+                                 "gentle")
+    assert block["at_rest"] is True and messages == []
+    assert block["probe_taps"] == n and block["probe_taps_not_quiet"] == limit
+    assert block["null_taps_not_quiet"] == 1 and block["control_quiet"] is True
+
+    block, messages = rest_block(_taps([True], [False] * (limit + 1) + [True] * (n - limit - 1)),
+                                 "gentle")
+    assert block["at_rest"] is False and len(messages) == 1
+    assert f"{limit + 1} of its {n} gentle taps" in messages[0]
+
+
+def test_a_control_tap_ended_by_the_cap_fails_and_old_records_say_unknown():
+    block, messages = rest_block(_taps([True, False], [True] * 10), "gentle")
+    assert block["at_rest"] is False and block["control_quiet"] is False
+    assert len(messages) == 1 and "null-tap control" in messages[0]
+    old = [{k: v for k, v in t.items() if k != "quiet"} for t in _taps([True], [True] * 3)]
+    block, messages = rest_block(old, "gentle")
+    assert block["at_rest"] is None and messages == []
+    assert rest_block([], "gentle")[0]["at_rest"] is None
+
+
+def _record(index: int, stage: str, F: float | None, phi: float | None, quiet: bool = True
+            ) -> dict:
+    return {"index": index, "stage": stage, "sliding_fraction": F, "phi_com": phi,
+            "quiet": quiet}
+
+
+def _pack(F_null: float, F_probe: float, dphi: float, quiet: bool = True) -> list[dict]:
+    taps = [_record(1, "compact", 0.9, 0.570), _record(2, "null", F_null, 0.580)]
+    n = 20
+    taps += [_record(3 + i, "gentle", F_probe, 0.580 + dphi * (i + 1) / n, quiet)
+             for i in range(n)]
+    return taps
+
+
+def test_a_pack_passes_every_control_only_inside_each_bound():
+    # just inside each bound passes; beyond one fails that control alone
+    ok = _pack(F_null=0.99 * MAX_NULL_RATIO * 0.3, F_probe=0.3, dphi=0.99 * MAX_GENTLE_DPHI)
+    rest, controls, messages = pack_controls(ok, "gentle")
+    assert controls["passed"] is True and messages == []
+    assert controls["gentle"]["dphi_com"] == pytest.approx(0.99 * MAX_GENTLE_DPHI, abs=1e-15)
+    assert controls["null"]["ratio"] == pytest.approx(0.99 * MAX_NULL_RATIO)
+
+    noisy = _pack(F_null=0.2 * 0.3, F_probe=0.3, dphi=0.0)
+    _, controls, messages = pack_controls(noisy, "gentle")
+    assert controls["null"]["passed"] is False and controls["gentle"]["passed"] is True
+    assert controls["passed"] is False and "null-tap control failed" in messages[0]
+
+    compacting = _pack(F_null=0.0, F_probe=0.3, dphi=-2 * MAX_GENTLE_DPHI)
+    _, controls, messages = pack_controls(compacting, "gentle")
+    assert controls["gentle"]["passed"] is False and controls["passed"] is False
+    assert controls["gentle"]["dphi_com"] == pytest.approx(-2 * MAX_GENTLE_DPHI, abs=1e-15)
+    assert "not gentle" in messages[0]
+
+    creeping = _pack(F_null=0.0, F_probe=0.3, dphi=0.0, quiet=False)
+    rest, controls, _ = pack_controls(creeping, "gentle")
+    assert rest["at_rest"] is False and controls["passed"] is False
+
+
+def test_an_unanalysed_pack_is_unchecked_not_passed_and_a_failure_still_fails():
+    taps = _pack(F_null=0.0, F_probe=0.3, dphi=0.0)
+    for t in taps:
+        t["sliding_fraction"] = None
+    _, controls, _ = pack_controls(taps, "gentle")
+    assert controls["null"]["passed"] is None and controls["passed"] is None
+    taps[-1]["phi_com"] = 0.59  # compacts by 1e-2: a failure is a failure, read or not
+    _, controls, _ = pack_controls(taps, "gentle")
+    assert controls["passed"] is False
+
+
+def test_a_set_means_over_its_passing_packs_apart_and_names_the_others():
+    rows = [{"replica": k, "controls_passed": p, "F_avg": 0.3, "phi_s": 0.6, "alpha": a,
+             "beta": b, "x": 0.5, "tau_at_tw": {"10": 2.0, "100": 20.0}}
+            for k, p, a, b in [(1, True, 1.0, 1.0), (2, True, 1.2, 1.4), (3, False, 3.0, 0.1),
+                               (4, None, 3.0, 0.1)]]
+    out = passing(rows)
+    assert out["replicas"] == [1, 2] and out["failed"] == [3] and out["unchecked"] == [4]
+    assert out["beta_mean"] == pytest.approx(1.2) and out["beta_n"] == 2
+    assert out["beta_sem"] == pytest.approx(0.2)  # std(ddof=1) = 0.283, over sqrt(2)
+    assert out["tau_at_tw_n"]["10"] == 2
