@@ -92,6 +92,16 @@ def test_a_set_is_checked_as_a_whole_before_its_first_run(tmp_path):
     assert "left after the members before it" in str(err.value)
     diskspace.check_set(runs, free_bytes=int(2.5 * need))
     diskspace.check_set([], free_bytes=0)
+    # run one at a time, the dumps of only one member exist at once: the set needs the kept
+    # bytes of both and one member's dumps
+    est = diskspace.estimate(proto)
+    kept = est.total_bytes - est.dump_bytes
+    assert est.dump_bytes > 0
+    diskspace.check_set(runs, free_bytes=2 * kept + est.dump_bytes, jobs=1)
+    with pytest.raises(ConfigError, match="dumps of 1 running beside it"):
+        diskspace.check_set(runs, free_bytes=2 * kept + est.dump_bytes, jobs=2)
+    with pytest.raises(ConfigError):
+        diskspace.check_set(runs, free_bytes=2 * kept + est.dump_bytes - 1, jobs=1)
     # a finished member resumes to nothing and asks for nothing
     from taplab.workflow.derived import DONE
     from taplab.workflow.layout import RunLayout

@@ -191,10 +191,14 @@ def _disabled() -> bool:
     return os.environ.get("TAPLAB_DISK_CHECK", "").strip().lower() in ("off", "0", "no")
 
 
-def _need(est: Estimate, root: Path, keep_dumps: bool) -> int:
-    """Bytes still to write: the estimate less what ``root`` holds, at least the dumps."""
+def _need(est: Estimate, root: Path, keep_dumps: bool) -> tuple[int, int]:
+    """Bytes still to write, (kept, transient): the dumps are transient unless kept.
+
+    What ``root`` already holds is taken off the kept part.
+    """
     have = directory_bytes(root) if root.exists() else 0
-    return max(est.total_bytes - have, est.dump_bytes if not keep_dumps else 0)
+    transient = 0 if keep_dumps else est.dump_bytes
+    return max(est.total_bytes - transient - have, 0), transient
 
 
 def _free(root: Path) -> int:
@@ -205,25 +209,36 @@ def _free(root: Path) -> int:
 
 
 def check_set(runs: Sequence[tuple[Path, Protocol]], keep_dumps: bool = False,
-              free_bytes: int | None = None) -> None:
+              free_bytes: int | None = None, jobs: int | None = None) -> None:
     """:func:`check` for runs that will write side by side (a sweep, a replica set).
 
     Each run is checked against the space the runs before it leave, so a set the disk cannot
-    hold is refused before its first run starts, not when its last one fills the disk.
-    Warnings are left to each run's own :func:`check`.
+    hold is refused before its first run starts, not when its last one fills the disk. What a
+    run keeps adds up over the set; its transient text dumps (deleted once parsed) exist for
+    at most ``jobs`` runs at a time (default: every run at once), so the dumps of the
+    ``jobs - 1`` largest others are held back for each run. Warnings are left to each run's
+    own :func:`check`.
     """
     if _disabled() or not runs:
         return
     free = _free(runs[0][0]) if free_bytes is None else free_bytes
-    for root, proto in runs:
-        if derived.finished(RunLayout(Path(root)), proto):
-            continue  # resumes to nothing
+    todo = [(Path(root), proto) for root, proto in runs
+            if not derived.finished(RunLayout(Path(root)), proto)]  # a finished run resumes
+    estimates = [estimate(proto, keep_dumps) for _, proto in todo]
+    needs = [_need(est, root, keep_dumps) for est, (root, _) in zip(estimates, todo,
+                                                                      strict=True)]
+    at_once = len(todo) if jobs is None else max(1, min(jobs, len(todo)))
+    others = sum(sorted((t for _, t in needs), reverse=True)[: at_once - 1])
+    kept = 0
+    for (root, proto), (k, _) in zip(todo, needs, strict=True):
         try:
-            est = check(proto, root, keep_dumps, free_bytes=free, warn=lambda _text: None)
+            check(proto, root, keep_dumps, free_bytes=free - kept - others,
+                  warn=lambda _text: None)
         except ConfigError as exc:
             raise ConfigError(f"{exc} (the space left after the members before it in the "
-                              "set)") from None
-        free -= _need(est, Path(root), keep_dumps)
+                              f"set, and the dumps of {at_once - 1} running beside it)"
+                              ) from None
+        kept += k
 
 
 def check(proto: Protocol, root: Path, keep_dumps: bool = False, free_bytes: int | None = None,
@@ -254,7 +269,7 @@ def check(proto: Protocol, root: Path, keep_dumps: bool = False, free_bytes: int
     if _disabled():
         return est
     root = Path(root)
-    need = _need(est, root, keep_dumps)
+    need = sum(_need(est, root, keep_dumps))
     if free_bytes is None:
         free_bytes = _free(root)
     what = (f"{proto.name!r} needs about {human(need)} more in {root} ({est.n_particles} beads, "

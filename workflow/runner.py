@@ -429,7 +429,7 @@ def run_file(name_or_path: str, out: Path | None = None, options: RunOptions | N
     cores = rep.usable_cores()
     jobs = jobs if jobs is not None else max(1, min(len(runs), cores // options.np))
     rep.check_jobs(jobs, options.np, force_jobs, cores)
-    diskspace.check_set(runs, options.keep_dumps)
+    diskspace.check_set(runs, options.keep_dumps, jobs=jobs)
     for target, proto in manifests:  # written once every option is known to be valid
         rep.write_manifest(target, proto, replicas)
     shared = jobs > 1 or len(runs) > 1
