@@ -72,7 +72,12 @@ def rest_block(taps: list[dict[str, Any]], probe_stage: str | None,
     at_rest = n_not <= MAX_NOT_QUIET * len(probe) and control is not False
     block = {"probe_taps": len(probe), "probe_taps_not_quiet": n_not,
              "null_taps_before": len(nulls),
+             # every null tap before the probe, the rests' included (they may end at the cap
+             # while the pack creeps: that is what they wait out), and the control's own
              "null_taps_not_quiet": sum(t.get("quiet") is False for t in nulls),
+             "control_taps_not_quiet": sum(t.get("quiet") is False for t in nulls
+                                           if t.get("stage_index") == nulls[-1].get(
+                                               "stage_index")) if nulls else 0,
              "control_quiet": control,
              "resettles_not_quiet": [e["index"] for e in stages or []
                                      if (e.get("resettle") or {}).get("quiet") is False
@@ -120,7 +125,10 @@ def null_block(taps: list[dict[str, Any]], probe_stage: str | None
     if F_null is None or not F:
         block["message"] = "no yield fraction in summary.json (run taplab analyze first)"
         return block, []
-    ratio = F_null / block["F_probe"] if block["F_probe"] > 0 else float("inf")
+    if block["F_probe"] <= 0:
+        block["message"] = "the probe slid no contact: nothing to compare the null tap with"
+        return block, []
+    ratio = F_null / block["F_probe"]
     block["ratio"] = ratio
     block["passed"] = bool(F_null <= MAX_NULL_RATIO * block["F_probe"])
     msgs = [] if block["passed"] else [

@@ -9,11 +9,11 @@ per pack: phi_s by the fit's gauge, by the top surface and by the centre of mass
 fraction F of the gentle taps binned in t_w (the gentle taps before the tap: 0, 1-9, 10-99,
 100-), the same for F(> 1 nm), the slope
 dF/d ln t_w (least squares over the taps with t_w >= 1), the control's F_null, how many
-null and gentle taps the relaxation cap ended with the pile still moving, the packing
+control null taps and gentle taps the relaxation cap ended with the pile still moving, the packing
 change over the gentle and the reset taps, alpha, beta and x with their 95 % intervals, the
-trap model's own beta at that x, the exponent gamma of tau ~ F^-gamma, and tau at the first
-and last fitted t_w. ``--markdown`` prints one table row per pack instead (the columns of
-docs/results.md). Nothing is run.
+trap model's own beta at that x, the exponent gamma of tau ~ F^-gamma, tau at the first
+and last fitted t_w, and the verdict of fit.json's controls. ``--markdown`` prints one
+table row per pack instead (the columns of docs/results.md). Nothing is run.
 """
 
 from __future__ import annotations
@@ -44,6 +44,9 @@ def pack_row(run: Path) -> dict:
     ok = np.isfinite(f) & (tw >= 1)
     slope = float(np.polyfit(np.log(tw[ok]), f[ok], 1)[0])
     nulls = [t for t in taps if t["stage"] == "null"]
+    # the control: the last null stage before the probe (the rests before it wait out creep)
+    before = [t for t in nulls if t["index"] < gentle[0]["index"]]
+    control = [t for t in before if t.get("stage_index") == before[-1].get("stage_index")]
     resets = [t for t in taps if t["stage"] == "reset"]
     trap = fit["trap_model"]
     gamma = trap.get("hypotheses", {}).get("tau_tracks_inverse_F", {})
@@ -56,9 +59,7 @@ def pack_row(run: Path) -> dict:
         "F": [_bin(f, tw, b) for b in BINS], "F_1nm": [_bin(f1, tw, b) for b in BINS],
         "dF_dlntw": slope, "F_null": nulls[-1]["sliding_fraction"],
         # taps the relaxation cap ended with the pile moving: a pack not at rest
-        "not_quiet_null_gentle": (_not_quiet([t for t in nulls
-                                              if t["index"] < gentle[0]["index"]]),
-                                  _not_quiet(gentle)),
+        "not_quiet_null_gentle": (_not_quiet(control), _not_quiet(gentle)),
         "dphi_gentle": gentle[-1]["phi_com"] - nulls[-1]["phi_com"],
         "dphi_reset": resets[-1]["phi_com"] - gentle[-1]["phi_com"] if resets else None,
         # a value the fit could not measure is None (fit.json's messages say why)
@@ -70,8 +71,19 @@ def pack_row(run: Path) -> dict:
         "gamma": (gamma.get("gamma"), gamma.get("gamma_ci95")),
         "tau_first_last": _tau_ends(fit["tau"]),
         "particle_steps": summary["n_particles"] * sum(t["steps"] for t in taps),
+        "controls": _controls(fit.get("controls")),
         "messages": fit.get("messages", []),
     }
+
+
+def _controls(block: dict | None) -> str:
+    """fit.json's verdict: ``pass``, ``fail: <the controls failed>`` or ``n/a``."""
+    if not block or block.get("passed") is None:
+        return "n/a"
+    if block["passed"]:
+        return "pass"
+    failed = [name for name in ("null", "gentle") if block[name].get("passed") is False]
+    return "fail: " + ", ".join(failed + (["at rest"] if block.get("at_rest") is False else []))
 
 
 def _not_quiet(taps: list[dict]) -> int:
@@ -137,11 +149,12 @@ MARKDOWN = (
     ("Δφ_com gentle", lambda name, r: _num(r["dphi_gentle"], signed=True)),
     ("F by t_w bin", lambda name, r: " → ".join(_num(f, 2) for f in r["F"])),
     ("F_null", lambda name, r: _num(r["F_null"])),
-    ("not at rest: null / gentle taps", lambda name, r: " / ".join(
+    ("not at rest: control / gentle taps", lambda name, r: " / ".join(
         str(n) for n in r["not_quiet_null_gentle"])),
     ("β [95 %]", lambda name, r: _ci(r["beta"])),
     ("α [95 %]", lambda name, r: _ci(r["alpha"])),
     ("x [95 %]", lambda name, r: _ci(r["x"])),
+    ("controls", lambda name, r: r["controls"]),
     ("particle-steps", lambda name, r: f"{r['particle_steps']:.2e}"),
 )
 

@@ -103,3 +103,8 @@ def test_a_set_means_over_its_passing_packs_apart_and_names_the_others():
     assert out["beta_mean"] == pytest.approx(1.2) and out["beta_n"] == 2
     assert out["beta_sem"] == pytest.approx(0.2)  # std(ddof=1) = 0.283, over sqrt(2)
     assert out["tau_at_tw_n"]["10"] == 2
+
+
+def test_a_probe_that_slid_nothing_leaves_the_null_control_unchecked():
+    _, controls, _ = pack_controls(_pack(F_null=0.0, F_probe=0.0, dphi=0.0), "gentle")
+    assert controls["null"]["passed"] is None and controls["passed"] is None

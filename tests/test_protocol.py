@@ -161,6 +161,9 @@ def test_until_quiet_belongs_to_a_rest_and_fits_inside_its_cap():
     with pytest.raises(InputError, match=r"until_quiet.*<= taps = 3"):
         protocol.from_dict({"stages": [{"kind": "prepare"},
                                        {"kind": "null", "taps": 3, "until_quiet": 4}]})
+    # a rest of 0 taps is a no-op like any stage of 0 taps (a sweep of the rest down to 0)
+    protocol.from_dict({"stages": [{"kind": "prepare"},
+                                   {"kind": "null", "taps": 0, "until_quiet": 3}]})
     rest = protocol.from_dict({"stages": [{"kind": "prepare"}, {
         "kind": "null", "taps": 40, "until_quiet": 3, "check_every": 3,
         "restart_every": 25}]}).stages[1]
@@ -240,3 +243,17 @@ def test_a_key_added_later_keys_a_stage_only_when_set():
     assert inputs_only(rested.stages[1])["until_quiet"] == 2
     assert rested.stage_hash(1) != plain.stage_hash(1)
     assert rested.stage_hash(0) == plain.stage_hash(0)
+
+
+def test_an_added_key_with_a_list_default_stays_out_of_the_hash_at_its_default():
+    import dataclasses
+
+    from taplab.workflow.fields import inputs_only, spec
+
+    @dataclasses.dataclass(frozen=True)
+    class Later:
+        a: int = spec(1)
+        extra: list = spec([1, 2], added=True)  # noqa: RUF009 (a field, as in workflow)
+
+    assert inputs_only(Later()) == {"a": 1}
+    assert inputs_only(Later(extra=[3])) == {"a": 1, "extra": [3]}

@@ -73,12 +73,23 @@ def test_a_summary_written_before_quiet_gets_it_when_read(tiny_run, tmp_path):
     counts = [e.get("taps_not_quiet") for e in s["stages"]]
     for t in s["taps"]:
         del t["quiet"]
+    resettles = [e.get("resettle", "absent") for e in s["stages"]]
+    assert resettles == ["absent"] + [None] * (len(s["stages"]) - 1)  # one modulus throughout
     for e in s["stages"]:
         e.pop("taps_not_quiet", None)
+        e.pop("resettle", None)
     (copy / "summary.json").write_text(json.dumps(s))
     read = RunData(copy).summary
     assert [t["quiet"] for t in read["taps"]] == want
     assert [e.get("taps_not_quiet") for e in read["stages"]] == counts
+    assert [e.get("resettle", "absent") for e in read["stages"]] == resettles
+    # a record cut down by hand: the summary is still read, as it was written
+    (copy / "summary.json").write_text(json.dumps(s))
+    rec = next((copy / "stages").glob("01-*/seg0000/record.json"))
+    rec.unlink()
+    rec.write_text(json.dumps({"taps": [{"index": 1}]}))
+    read = RunData(copy).summary
+    assert [t["index"] for t in read["taps"]] == [t["index"] for t in s["taps"]]
 
 
 def test_settled_pack_is_a_random_pack_carried_by_the_walls(tiny_run):

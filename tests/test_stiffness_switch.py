@@ -58,6 +58,11 @@ def test_overlaps_shrink_by_the_hertz_factor_after_the_switch(tmp_path, monkeypa
     assert s["status"] == "complete"
     log = (tmp_path / "r" / "stages" / "01-null" / "seg0000" / "log.liggghts").read_text()
     assert "TAPLAB resettled" in log
+    # the stage entry says how the re-settle ended, by the taps' own test
+    resettle = s["stages"][1]["resettle"]
+    assert resettle["checks"] >= 1
+    assert resettle["quiet"] is (resettle["kinetic_energy_J"] < proto.scene.quiet_energy())
+    assert "resettle" not in s["stages"][0]  # the preparation settles, it never re-settles
     with h5py.File(tmp_path / "r" / "run.h5") as h5:
         soft, stiff = (_contacts(h5[f"states/{t:06d}/pairs"]) for t in (0, 1))
     common = sorted(set(soft) & set(stiff))

@@ -66,13 +66,16 @@ class Segments:
     ingest_s: float = 0.0
     np: int | None = None
     resettles: dict[int, dict[str, Any]] = field(default_factory=dict)
+    first_segments: set[int] = field(default_factory=set)
 
     def add(self, seg: Path, rec: dict[str, Any], prepare: bool = False) -> None:
         """Count one finished segment and its record (``prepare``: the preparation's)."""
         self.paths.append(seg)
-        resettle = rec.get("resettle") or _resettle_from_log(seg, rec)
+        resettle = rec["resettle"] if "resettle" in rec else _resettle_from_log(seg, rec)
         if resettle is not None:
             self.resettles[int(resettle["stage_index"])] = resettle
+        if seg.name == "seg0000" and rec.get("taps"):
+            self.first_segments.add(int(rec["taps"][0].get("stage_index", -1)))
         self.records.extend(t for t in rec["taps"] if t["index"] > 0)
         self.liggghts_s += rec["liggghts_s"]
         self.ingest_s += rec["ingest_s"]
@@ -102,12 +105,17 @@ def resettle_entry(found: dict[str, Any] | None) -> dict[str, Any] | None:
 
 
 def fill_resettles(summary: dict[str, Any], layout: RunLayout, proto: Protocol) -> None:
-    """Give the stage entries of a summary written before they held it their ``resettle``."""
-    found = collect(layout, proto).resettles
+    """Give the stage entries of a summary written before they held it their ``resettle``.
+
+    Only stages whose first segment is on disk get one: without it, whether the stage
+    re-settled is unknown and the key stays absent.
+    """
+    segs = collect(layout, proto)
     for entry in summary.get("stages") or []:
         i = entry.get("index")
-        if entry.get("kind") != "prepare" and "resettle" not in entry:
-            entry["resettle"] = resettle_entry(found.get(i))
+        if entry.get("kind") != "prepare" and "resettle" not in entry \
+                and i in segs.first_segments:
+            entry["resettle"] = resettle_entry(segs.resettles.get(i))
 
 
 def protocol_of(params: dict[str, Any], source: str | None = None) -> Protocol:
@@ -224,7 +232,8 @@ def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
                 ke = [t["kinetic_energy_J"] for t in mine[-st.until_quiet:]]
                 entry["rested"] = bool(len(ke) == st.until_quiet
                                        and all(e < scene.quiet_energy() for e in ke))
-        if isinstance(st, TapStage):  # None: the stage kept the previous stage's modulus
+        if isinstance(st, TapStage) and i in segs.first_segments:
+            # None: the stage's modulus is the previous stage's (no ramp, no re-settle)
             entry["resettle"] = resettle_entry(segs.resettles.get(i))
         if mine:
             entry["phi_surface_end"] = mine[-1]["phi_surface"]

@@ -228,16 +228,17 @@ def check_set(runs: Sequence[tuple[Path, Protocol]], keep_dumps: bool = False,
     needs = [_need(est, root, keep_dumps) for est, (root, _) in zip(estimates, todo,
                                                                       strict=True)]
     at_once = len(todo) if jobs is None else max(1, min(jobs, len(todo)))
-    others = sum(sorted((t for _, t in needs), reverse=True)[: at_once - 1])
     kept = 0
-    for (root, proto), (k, _) in zip(todo, needs, strict=True):
+    for i, ((root, proto), (k, _)) in enumerate(zip(todo, needs, strict=True)):
+        beside = sorted((t for j, (_, t) in enumerate(needs) if j != i), reverse=True)
+        others = sum(beside[: at_once - 1])
         try:
             check(proto, root, keep_dumps, free_bytes=free - kept - others,
                   warn=lambda _text: None)
         except ConfigError as exc:
+            also = f", and the dumps of {at_once - 1} running beside it" if at_once > 1 else ""
             raise ConfigError(f"{exc} (the space left after the members before it in the "
-                              f"set, and the dumps of {at_once - 1} running beside it)"
-                              ) from None
+                              f"set{also})") from None
         kept += k
 
 

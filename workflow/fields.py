@@ -185,6 +185,14 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
+def _default(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return dataclasses.MISSING
+
+
 def inputs_only(obj: Any) -> Any:
     """Plain form of a dataclass tree without derived values (what the hash is taken of).
 
@@ -192,7 +200,7 @@ def inputs_only(obj: Any) -> Any:
     """
     if dataclasses.is_dataclass(obj):
         return {f.name: inputs_only(getattr(obj, f.name)) for f in dataclasses.fields(obj)
-                if not (f.metadata.get("added") and getattr(obj, f.name) == f.default)}
+                if not (f.metadata.get("added") and getattr(obj, f.name) == _default(f))}
     if isinstance(obj, (list, tuple)):
         return [inputs_only(v) for v in obj]
     return obj

@@ -73,10 +73,11 @@ class TapStage:
                                     "phi_surface >= target_phi (checked every check_every taps)")
     check_every: int = spec(1, lo=1, hi=100000, doc="taps between the checks of target_phi "
                             "(compact) or until_quiet (null)")
-    until_quiet: int | None = spec(None, lo=1, hi=10_000_000, doc="null only: stop once this "
-                                   "many taps in a row ended with the pile at rest (checked "
-                                   "every check_every taps; taps is the cap): a rest that "
-                                   "lasts as long as the pack creeps", added=True)
+    until_quiet: int | None = spec(
+        None, lo=1, hi=10_000_000, added=True,
+        doc="null only: stop at the first check (every check_every taps) at which the last "
+        "this many taps all ended with the pile at rest; taps is the cap: a rest that lasts "
+        "as long as the pack creeps")
     keep_particles: str = spec("all", doc="schedule of kept particle states (see schedule.py)")
     keep_contacts: str = spec("all", doc="schedule of kept contact states")
     restart_every: int = spec(25, lo=1, hi=10_000_000, doc="taps per LIGGGHTS process: a "
@@ -96,7 +97,7 @@ class TapStage:
         if self.until_quiet is not None and self.kind != "null":
             raise InputError(f"{path}.until_quiet", self.until_quiet,
                              "only for kind = 'null' (a rest)", source)
-        if self.until_quiet is not None and self.until_quiet > self.taps:
+        if self.until_quiet is not None and 0 < self.taps < self.until_quiet:
             raise InputError(f"{path}.until_quiet", self.until_quiet,
                              f"<= taps = {self.taps} (the rest's cap)", source)
         if self.kind == "null" and self.amplitude_m != 0.0:

@@ -346,7 +346,8 @@ class RunData:
                 # a summary written before taps said whether the pile came to rest, or before
                 # stages said how their re-settle ended; a hand-made run, or an old
                 # params.json today's inputs refuse: left as read
-                with contextlib.suppress(TaplabError, OSError):
+                with contextlib.suppress(TaplabError, OSError, KeyError, TypeError,
+                                         ValueError):
                     proto = self.protocol()
                     if old_stages:
                         derived.fill_resettles(self._summary, self.layout, proto)

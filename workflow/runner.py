@@ -287,8 +287,9 @@ class Runner:
                "np": self.launcher.np, "states": os.path.exists(seg / "states.h5"),
                "restart": file_digest(seg / "end.restart")}
         resettle = liggghts.parse_resettle_mark(result.marks)
+        # None: this segment did not re-settle (a record without the key predates it)
+        rec["resettle"] = None if resettle is None else {"stage_index": stage_index, **resettle}
         if resettle is not None:
-            rec["resettle"] = {"stage_index": stage_index, **resettle}
             if not resettle["kinetic_energy_J"] < self.proto.scene.quiet_energy():
                 progress.note(f"stage {stage_index} ({kind}): the re-settle after the modulus "
                               f"ramp ended at its cap ({resettle['checks']} checks) with the "
