@@ -206,7 +206,8 @@ def describe_replica_set(out: dict[str, Any]) -> list[str]:
     p = out.get("passing")
     if p is not None:
         left = ", ".join(f"replica={k}" for k in p["failed"] + p["unchecked"])
-        lines.append(f"  over the {len(p['replicas'])} packs passing every control"
+        n_ok = len(p["replicas"])
+        lines.append(f"  over the {n_ok} pack{'' if n_ok == 1 else 's'} passing every control"
                      + (f" (left out: {left})" if left else "") + ": "
                      + ", ".join(f"{name} = {pm(p, name)}" for name in ("beta", "alpha", "x"))
                      if p["replicas"] else "  no pack passed every control (see each "
