@@ -37,6 +37,16 @@ MAX_NULL_RATIO = 0.1
 MAX_GENTLE_DPHI = 1e-3
 
 
+def _around(taps: list[dict[str, Any]], probe_stage: str | None
+            ) -> tuple[list[dict[str, Any]], list[dict[str, Any]], list[dict[str, Any]]]:
+    """(the probing taps, every tap before the first, the null taps before it)."""
+    probe = [t for t in taps if t.get("stage") == probe_stage]
+    if not probe:
+        return [], [], []
+    before = [t for t in taps if t["index"] < probe[0]["index"]]
+    return probe, before, [t for t in before if t.get("stage") == "null"]
+
+
 def rest_block(taps: list[dict[str, Any]], probe_stage: str | None,
                stages: list[dict[str, Any]] | None = None
                ) -> tuple[dict[str, Any], list[str]]:
@@ -59,14 +69,12 @@ def rest_block(taps: list[dict[str, Any]], probe_stage: str | None,
         the probe), ``resettles_not_quiet`` (indices of the stages up to the probe whose
         re-settle ended at its cap), ``at_rest`` (``None`` when the records predate ``quiet``).
     """
-    probe = [t for t in taps if t.get("stage") == probe_stage]
+    probe, _, nulls = _around(taps, probe_stage)
     if not probe:
         return {"at_rest": None, "message": f"no {probe_stage} taps in summary.json"}, []
     if any(t.get("quiet") is None for t in probe):
         return {"at_rest": None, "message": "summary.json has no per-tap 'quiet' (a run "
                 "recorded before taplab reported it)"}, []
-    first = probe[0]["index"]
-    nulls = [t for t in taps if t.get("stage") == "null" and t["index"] < first]
     control = nulls[-1].get("quiet") if nulls else None
     n_not = sum(t["quiet"] is False for t in probe)
     at_rest = n_not <= MAX_NOT_QUIET * len(probe) and control is not False
@@ -111,10 +119,7 @@ def null_block(taps: list[dict[str, Any]], probe_stage: str | None
         ``F_null``, ``F_probe`` (mean over the probing taps with a value), ``ratio``,
         ``max_ratio`` and ``passed`` (``None`` without a null tap or without yield fractions).
     """
-    probe = [t for t in taps if t.get("stage") == probe_stage]
-    first = probe[0]["index"] if probe else None
-    nulls = [t for t in taps if t.get("stage") == "null" and first is not None
-             and t["index"] < first]
+    probe, _, nulls = _around(taps, probe_stage)
     F = [x for t in probe if (x := _value(t, "sliding_fraction")) is not None]
     F_null = _value(nulls[-1], "sliding_fraction") if nulls else None
     block: dict[str, Any] = {"F_null": F_null, "F_probe": float(np.mean(F)) if F else None,
@@ -150,9 +155,7 @@ def gentle_block(taps: list[dict[str, Any]], probe_stage: str | None
     block, messages
         ``dphi_com``, ``max_abs_dphi`` and ``passed`` (``None`` without phi_com).
     """
-    probe = [t for t in taps if t.get("stage") == probe_stage]
-    first = probe[0]["index"] if probe else None
-    before = [t for t in taps if first is not None and t["index"] < first]
+    probe, before, _ = _around(taps, probe_stage)
     block: dict[str, Any] = {"dphi_com": None, "max_abs_dphi": MAX_GENTLE_DPHI, "passed": None}
     start = _value(before[-1], "phi_com") if before else None
     end = _value(probe[-1], "phi_com") if probe else None

@@ -183,13 +183,17 @@ def version_from_logs(segs: Segments) -> str:
     return "unknown"
 
 
+def is_quiet(kinetic_energy_J: float | None, quiet_energy: float) -> bool | None:
+    """Whether the pile came to rest before the relaxation cap: the deck's own test, its final
+    kinetic energy below the quiet threshold (:meth:`~taplab.workflow.scene.Scene.
+    quiet_energy`). ``None`` without a kinetic energy."""
+    return None if kinetic_energy_J is None else bool(kinetic_energy_J < quiet_energy)
+
+
 def mark_quiet(records: list[dict[str, Any]], quiet_energy: float) -> None:
-    """Set each tap record's ``quiet``: whether its final kinetic energy is below the deck's
-    quiet threshold (:meth:`~taplab.workflow.scene.Scene.quiet_energy`), i.e. whether the pile
-    came to rest before the relaxation cap. ``None`` without a kinetic energy."""
+    """Set each record's ``quiet`` (:func:`is_quiet` of its ``kinetic_energy_J``)."""
     for t in records:
-        ke = t.get("kinetic_energy_J")
-        t["quiet"] = None if ke is None else bool(ke < quiet_energy)
+        t["quiet"] = is_quiet(t.get("kinetic_energy_J"), quiet_energy)
 
 
 def mark_quiet_summary(summary: dict[str, Any], quiet_energy: float) -> None:
@@ -230,8 +234,8 @@ def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
             if st.until_quiet is not None:
                 entry["until_quiet"] = st.until_quiet
                 ke = [t["kinetic_energy_J"] for t in mine[-st.until_quiet:]]
-                entry["rested"] = bool(len(ke) == st.until_quiet
-                                       and all(e < scene.quiet_energy() for e in ke))
+                entry["rested"] = bool(len(ke) == st.until_quiet and all(
+                    is_quiet(e, scene.quiet_energy()) for e in ke))
         if isinstance(st, TapStage) and i in segs.first_segments:
             # None: the stage's modulus is the previous stage's (no ramp, no re-settle)
             entry["resettle"] = resettle_entry(segs.resettles.get(i))

@@ -341,7 +341,8 @@ class RunData:
             taps = self._summary.get("taps")
             stages = self._summary.get("stages") or []
             old_taps = taps and any("quiet" not in t for t in taps)
-            old_stages = any("resettle" not in e for e in stages if e.get("kind") != "prepare")
+            # written before stage entries said how their re-settle ended: none has the key
+            old_stages = bool(stages) and not any("resettle" in e for e in stages)
             if (old_taps or old_stages) and self.has_params:
                 # a summary written before taps said whether the pile came to rest, or before
                 # stages said how their re-settle ended; a hand-made run, or an old

@@ -244,7 +244,8 @@ class Runner:
                 progress.tap(st.taps - local)
                 break
             for t in rec["taps"]:
-                in_a_row = in_a_row + 1 if t["kinetic_energy_J"] < quiet_energy else 0
+                in_a_row = in_a_row + 1 if derived.is_quiet(t["kinetic_energy_J"],
+                                                            quiet_energy) else 0
             if st.until_quiet is not None and in_a_row >= st.until_quiet:
                 progress.note(f"stage {i} ({st.kind}): the pile was at rest after "
                               f"{in_a_row} taps in a row; rested {local} taps")
@@ -290,7 +291,8 @@ class Runner:
         # None: this segment did not re-settle (a record without the key predates it)
         rec["resettle"] = None if resettle is None else {"stage_index": stage_index, **resettle}
         if resettle is not None:
-            if not resettle["kinetic_energy_J"] < self.proto.scene.quiet_energy():
+            if not derived.is_quiet(resettle["kinetic_energy_J"],
+                                    self.proto.scene.quiet_energy()):
                 progress.note(f"stage {stage_index} ({kind}): the re-settle after the modulus "
                               f"ramp ended at its cap ({resettle['checks']} checks) with the "
                               "pile still moving")

@@ -150,9 +150,7 @@ def aggregate(rows: list[dict[str, Any]], runs: list[ReplicaRun],
     out["tau_mean"] = tau.mean.tolist()
     out["tau_sem"] = tau.sem.tolist()
     out["tau_n"] = tau.n.tolist()
-    at = {str(t): rs.spread([r["tau_at_tw"][str(t)] for r in rows]) for t in TW_COMPARE}
-    for part in ("mean", "sem", "n"):
-        out[f"tau_at_tw_{part}"] = {t: getattr(s, part) for t, s in at.items()}
+    out.update(tau_at_keys(rows))
     values.update({f"tau_at_tw[{t}]": [r["tau_at_tw"][str(t)] for r in rows]
                    for t in TW_COMPARE})
     out["missing"] = rs.missing(values)
@@ -172,11 +170,15 @@ def passing(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "failed": [r["replica"] for r in rows if r.get("controls_passed") is False],
         "unchecked": [r["replica"] for r in rows if r.get("controls_passed") is None]}
     out.update(rs.summarise({name: [r[name] for r in ok] for name, _ in SCALARS}))
-    for part in ("mean", "sem", "n"):
-        out[f"tau_at_tw_{part}"] = {
-            str(t): getattr(rs.spread([r["tau_at_tw"][str(t)] for r in ok]), part)
-            for t in TW_COMPARE}
+    out.update(tau_at_keys(ok))
     return out
+
+
+def tau_at_keys(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """``tau_at_tw_mean``, ``_sem``, ``_n`` over ``rows``, keyed by t_w ("10", "100")."""
+    at = {str(t): rs.spread([r["tau_at_tw"][str(t)] for r in rows]) for t in TW_COMPARE}
+    return {f"tau_at_tw_{part}": {t: getattr(s, part) for t, s in at.items()}
+            for part in ("mean", "sem", "n")}
 
 
 def tau_common(tables: list[dict[str, Any]]) -> rs.CurveSpread:
