@@ -124,25 +124,26 @@ def describe_replica_sweep(out: dict[str, Any]) -> list[str]:
     """The lines ``taplab fit SWEEP`` prints at the end of a sweep of replica sets."""
     lines = describe_sweep(out)[:1]
     for r in out["members"]:
-        q = {k: {f"{k}_{p}": r[k if p == "mean" else f"{k}_{p}"] for p in ("mean", "sem", "n")}
-             for k in ROW_KEYS}
-        lines.append(f"  {r['label']} ({r['replicas']} packs): phi_s = {pm(q['phi_s'], 'phi_s')}"
-                     f", beta = {pm(q['beta'], 'beta')}, alpha = {pm(q['alpha'], 'alpha')}, "
-                     f"x = {pm(q['dsigma_over_sigma0'], 'dsigma_over_sigma0')}, "
-                     f"F = {pm(q['F_avg'], 'F_avg')}")
+        lines.append(f"  {r['label']} ({r['replicas']} packs): phi_s = {_pm(r, 'phi_s')}, "
+                     f"beta = {_pm(r, 'beta')}, alpha = {_pm(r, 'alpha')}, "
+                     f"x = {_pm(r, 'dsigma_over_sigma0')}, F = {_pm(r, 'F_avg')}")
         p = r.get("passing") or {}
         if p.get("replicas") is not None and len(p["replicas"]) < r["replicas"]:
-            qp = {k: {f"{k}_{part}": p.get(k if part == "mean" else f"{k}_{part}")
-                      for part in ("mean", "sem", "n")} for k in ROW_KEYS}
             lines.append(f"    passing every control: {len(p['replicas'])} of {r['replicas']} "
-                         f"packs" + (f": beta = {pm(qp['beta'], 'beta')}, alpha = "
-                                     f"{pm(qp['alpha'], 'alpha')}" if p["replicas"] else ""))
+                         f"packs" + (f": beta = {_pm(p, 'beta')}, alpha = {_pm(p, 'alpha')}"
+                                     if p["replicas"] else ""))
     pool = out.get("passing_pooled") or {}
     if pool.get("packs"):
         lines.append(f"  pooled over the {len(pool['packs'])} packs passing every control ("
                      + ", ".join(pool["packs"]) + "): " + ", ".join(
                          f"{name} = {pm(pool, name)}" for name in ("beta", "alpha", "x")))
     return lines
+
+
+def _pm(row: dict[str, Any], key: str) -> str:
+    """:func:`pm` of a row's ``key`` (its mean) with ``key_sem`` and ``key_n``."""
+    return pm({f"{key}_mean": row.get(key), f"{key}_sem": row.get(f"{key}_sem"),
+               f"{key}_n": row.get(f"{key}_n")}, key)
 
 
 def _figures(fig_dir: Path, rows: list[dict[str, Any]]) -> list[Path]:
