@@ -1,7 +1,8 @@
 """The controls a pack must pass before its yield fraction and exponents count.
 
-Three, each read from summary.json's per-tap records (``taplab analyze`` writes their
-``sliding_fraction``; ``quiet`` and ``phi_com`` come with the run):
+Four. ``overburden`` is read from the kept states, the others from summary.json's per-tap
+records (``taplab analyze`` writes their ``sliding_fraction``; ``quiet`` and ``phi_com`` come
+with the run):
 
 ``null``
     The last null tap before the probe (the cell at rest for a tap's duration) yields far
@@ -20,6 +21,15 @@ Three, each read from summary.json's per-tap records (``taplab analyze`` writes 
     had 0-2 % of their gentle taps ended by the cap, those that failed them 9-17 %:
     :data:`MAX_NOT_QUIET` lies between.
 
+``overburden``
+    The overburden rests on the pile when the probe starts: of the beads that carry it
+    (:mod:`taplab.analysis.lid_layer`), at most ``MAX_UNLOADED_ABOVE`` as many unloaded beads
+    lie above the median loaded one. Loaded beads chosen once sink under strong taps and
+    leave an unloaded free surface above them, which the gentle taps then rearrange: after 120
+    strong taps on the reference window 0.79 and 0.81, after 20 taps 0.05 and 0, on
+    ``default`` 0 (docs/results.md, 2026-12-17). A run without an overburden has nothing to
+    check here, and passes it.
+
 A control with nothing to read (an old run, a run not analysed) is ``None``, never a pass.
 """
 
@@ -28,6 +38,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from taplab.analysis.lid_layer import NO_OVERBURDEN, LoadedLayer
 
 #: Largest fraction of the probing taps the cap may end for the pack to count as at rest.
 MAX_NOT_QUIET = 0.05
@@ -35,6 +46,8 @@ MAX_NOT_QUIET = 0.05
 MAX_NULL_RATIO = 0.1
 #: Largest |change of phi_com| over the probing stage of a gentle probe.
 MAX_GENTLE_DPHI = 1e-3
+#: Largest number of unloaded beads above the median loaded one, per loaded bead.
+MAX_UNLOADED_ABOVE = 0.1
 
 
 def _around(taps: list[dict[str, Any]], probe_stage: str | None
@@ -171,22 +184,63 @@ def gentle_block(taps: list[dict[str, Any]], probe_stage: str | None
     return block, msgs
 
 
+def overburden_block(layer: LoadedLayer | None, why: str = ""
+                     ) -> tuple[dict[str, Any], list[str]]:
+    """The overburden control: the loaded layer still on top when the probe starts.
+
+    Parameters
+    ----------
+    layer, why
+        :func:`taplab.analysis.lid_layer.loaded_layer`'s answer: the layer, or ``None`` and
+        why it could not be read. ``why`` saying there is no overburden is a pass.
+
+    Returns
+    -------
+    block, messages
+        The layer's numbers (``n_loaded``, depths, ``unloaded_above`` and its fraction),
+        ``max_fraction`` and ``passed`` (``None`` when the layer could not be read).
+    """
+    block: dict[str, Any] = {"max_fraction": MAX_UNLOADED_ABOVE, "passed": None}
+    if layer is None:
+        block["message"] = why or "the loaded layer was not read"
+        block["passed"] = True if why.startswith(NO_OVERBURDEN) else None
+        return block, []
+    block.update(layer.as_dict())
+    block["passed"] = bool(layer.unloaded_above_fraction <= MAX_UNLOADED_ABOVE)
+    kept = "re-selected before each strong tap" if layer.reselected else "chosen at preparation"
+    msgs = [] if block["passed"] else [
+        f"the overburden sank into the pile: {layer.unloaded_above} unloaded beads lie above "
+        f"the median of the {layer.n_loaded} loaded ones ({kept}; at most "
+        f"{MAX_UNLOADED_ABOVE:g} per loaded bead), a free surface the gentle taps rearrange "
+        "(lid_reselect = true keeps the load on top)"]
+    return block, msgs
+
+
 def pack_controls(taps: list[dict[str, Any]], probe_stage: str | None,
-                  stages: list[dict[str, Any]] | None = None
+                  stages: list[dict[str, Any]] | None = None,
+                  layer: tuple[LoadedLayer | None, str] | None = None
                   ) -> tuple[dict[str, Any], dict[str, Any], list[str]]:
     """Every control of one pack: fit.json's ``at_rest`` and ``controls`` blocks, and messages.
+
+    Parameters
+    ----------
+    layer
+        :func:`taplab.analysis.lid_layer.loaded_layer`'s answer, for the overburden control;
+        ``None``: not read (the control is then ``None``).
 
     Returns
     -------
     at_rest, controls, messages
-        :func:`rest_block`; ``{"null": ..., "gentle": ..., "at_rest": bool | None,
-        "passed": bool | None}`` where ``passed`` is ``False`` once any control fails, ``None``
-        while one cannot be read and none failed.
+        :func:`rest_block`; ``{"null": ..., "gentle": ..., "overburden": ...,
+        "at_rest": bool | None, "passed": bool | None}`` where ``passed`` is ``False`` once
+        any control fails, ``None`` while one cannot be read and none failed.
     """
     rest, m_rest = rest_block(taps, probe_stage, stages)
     null, m_null = null_block(taps, probe_stage)
     gentle, m_gentle = gentle_block(taps, probe_stage)
-    verdicts = [null["passed"], gentle["passed"], rest["at_rest"]]
+    load, m_load = overburden_block(*(layer or (None, "")))
+    verdicts = [null["passed"], gentle["passed"], load["passed"], rest["at_rest"]]
     passed = False if False in verdicts else (None if None in verdicts else True)
-    controls = {"null": null, "gentle": gentle, "at_rest": rest["at_rest"], "passed": passed}
-    return rest, controls, m_null + m_gentle + m_rest
+    controls = {"null": null, "gentle": gentle, "overburden": load, "at_rest": rest["at_rest"],
+                "passed": passed}
+    return rest, controls, m_null + m_gentle + m_load + m_rest

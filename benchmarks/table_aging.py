@@ -82,7 +82,8 @@ def _controls(block: dict | None) -> str:
         return "n/a"
     if block["passed"]:
         return "pass"
-    failed = [name for name in ("null", "gentle") if block[name].get("passed") is False]
+    failed = [name for name in ("null", "gentle", "overburden")
+              if (block.get(name) or {}).get("passed") is False]
     return "fail: " + ", ".join(failed + (["at rest"] if block.get("at_rest") is False else []))
 
 

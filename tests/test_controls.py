@@ -8,10 +8,16 @@ from taplab.analysis.controls import (
     MAX_GENTLE_DPHI,
     MAX_NOT_QUIET,
     MAX_NULL_RATIO,
+    MAX_UNLOADED_ABOVE,
+    overburden_block,
     pack_controls,
     rest_block,
 )
+from taplab.analysis.lid_layer import NO_OVERBURDEN, LoadedLayer
 from taplab.analysis.pipeline.fit_replicas import passing
+
+#: The overburden control's answer for a run without one: nothing to check, a pass.
+FREE = (None, NO_OVERBURDEN + " (a free surface)")
 
 
 def _taps(null_quiet: list[bool], probe_quiet: list[bool]) -> list[dict]:
@@ -61,24 +67,24 @@ def _pack(F_null: float, F_probe: float, dphi: float, quiet: bool = True) -> lis
 def test_a_pack_passes_every_control_only_inside_each_bound():
     # just inside each bound passes; beyond one fails that control alone
     ok = _pack(F_null=0.99 * MAX_NULL_RATIO * 0.3, F_probe=0.3, dphi=0.99 * MAX_GENTLE_DPHI)
-    rest, controls, messages = pack_controls(ok, "gentle")
+    rest, controls, messages = pack_controls(ok, "gentle", layer=FREE)
     assert controls["passed"] is True and messages == []
     assert controls["gentle"]["dphi_com"] == pytest.approx(0.99 * MAX_GENTLE_DPHI, abs=1e-15)
     assert controls["null"]["ratio"] == pytest.approx(0.99 * MAX_NULL_RATIO)
 
     noisy = _pack(F_null=0.2 * 0.3, F_probe=0.3, dphi=0.0)
-    _, controls, messages = pack_controls(noisy, "gentle")
+    _, controls, messages = pack_controls(noisy, "gentle", layer=FREE)
     assert controls["null"]["passed"] is False and controls["gentle"]["passed"] is True
     assert controls["passed"] is False and "null-tap control failed" in messages[0]
 
     compacting = _pack(F_null=0.0, F_probe=0.3, dphi=-2 * MAX_GENTLE_DPHI)
-    _, controls, messages = pack_controls(compacting, "gentle")
+    _, controls, messages = pack_controls(compacting, "gentle", layer=FREE)
     assert controls["gentle"]["passed"] is False and controls["passed"] is False
     assert controls["gentle"]["dphi_com"] == pytest.approx(-2 * MAX_GENTLE_DPHI, abs=1e-15)
     assert "not gentle" in messages[0]
 
     creeping = _pack(F_null=0.0, F_probe=0.3, dphi=0.0, quiet=False)
-    rest, controls, _ = pack_controls(creeping, "gentle")
+    rest, controls, _ = pack_controls(creeping, "gentle", layer=FREE)
     assert rest["at_rest"] is False and controls["passed"] is False
 
 
@@ -86,7 +92,7 @@ def test_an_unanalysed_pack_is_unchecked_not_passed_and_a_failure_still_fails():
     taps = _pack(F_null=0.0, F_probe=0.3, dphi=0.0)
     for t in taps:
         t["sliding_fraction"] = None
-    _, controls, _ = pack_controls(taps, "gentle")
+    _, controls, _ = pack_controls(taps, "gentle", layer=FREE)
     assert controls["null"]["passed"] is None and controls["passed"] is None
     taps[-1]["phi_com"] = 0.59  # compacts by 1e-2: a failure is a failure, read or not
     _, controls, _ = pack_controls(taps, "gentle")
@@ -106,5 +112,31 @@ def test_a_set_means_over_its_passing_packs_apart_and_names_the_others():
 
 
 def test_a_probe_that_slid_nothing_leaves_the_null_control_unchecked():
-    _, controls, _ = pack_controls(_pack(F_null=0.0, F_probe=0.0, dphi=0.0), "gentle")
+    _, controls, _ = pack_controls(_pack(F_null=0.0, F_probe=0.0, dphi=0.0), "gentle",
+                                   layer=FREE)
     assert controls["null"]["passed"] is None and controls["passed"] is None
+
+
+def _layer(unloaded_above: int, n_loaded: int = 50) -> LoadedLayer:
+    return LoadedLayer(reselected=False, chosen_at=0, n_loaded=n_loaded, depth_median_d=0.8,
+                       depth_max_d=1.5, unloaded_above=unloaded_above)
+
+
+def test_an_overburden_that_sank_fails_and_one_not_read_is_unchecked():
+    limit = int(MAX_UNLOADED_ABOVE * 50)
+    block, messages = overburden_block(_layer(limit))
+    assert block["passed"] is True and messages == []
+    assert block["unloaded_above_fraction"] == pytest.approx(limit / 50)
+    block, messages = overburden_block(_layer(limit + 1))
+    assert block["passed"] is False and "sank into the pile" in messages[0]
+    assert f"{limit + 1} unloaded beads" in messages[0]
+    # the 120-tap packs of the reference window: 44 of 56 (docs/results.md)
+    assert overburden_block(_layer(44, 56))[0]["passed"] is False
+    block, messages = overburden_block(None, "no kept state after tap 5 to read ...")
+    assert block["passed"] is None and messages == [] and "tap 5" in block["message"]
+    assert overburden_block(*FREE)[0]["passed"] is True
+    # a pack passing the rest, with its overburden not read, is unchecked, not passed
+    ok = _pack(F_null=0.0, F_probe=0.3, dphi=0.0)
+    assert pack_controls(ok, "gentle")[1]["passed"] is None
+    _, controls, messages = pack_controls(ok, "gentle", layer=(_layer(40), ""))
+    assert controls["overburden"]["passed"] is False and controls["passed"] is False

@@ -9,7 +9,9 @@ import subprocess
 import h5py
 import numpy as np
 import pytest
-from taplab.workflow import deck, protocol
+from taplab.analysis.lid_layer import loaded_layer
+from taplab.workflow import deck, overburden, protocol
+from taplab.workflow.rundata import RunData
 
 pytestmark = pytest.mark.liggghts
 
@@ -207,6 +209,40 @@ def test_overburden_on_the_top_layer_is_carried_by_the_walls(tmp_path, monkeypat
     load = weight * proto.scene.gravity + 180.0 * lx * ly
     assert s["initial"]["wall_load_N"] == pytest.approx(load, rel=0.01)
     assert s["taps"][-1]["wall_load_N"] == pytest.approx(load, rel=0.01)
+
+
+def test_strong_taps_load_the_top_layer_of_the_pile_as_it_lies(tiny_run):
+    """Before each strong tap the overburden goes to the beads within lid_layer_diameters of
+    the topmost centre, read from the pile at rest after the previous tap; gentle taps keep
+    that layer. The count LIGGGHTS prints is compared with the same rule applied to the kept
+    state: integers, so exact (the kept positions carry 15 digits; no centre lies within
+    round-off of the boundary in this pack)."""
+    proto = protocol.read("tiny")
+    layer = proto.scene.cell.lid_layer_diameters * proto.scene.beads.diameter_m
+    assert proto.scene.cell.lid_reselect
+    printed: dict[int, int] = {}
+    for log in sorted(tiny_run.glob("stages/*/seg*/log.liggghts")):
+        kind = log.parts[-3].split("-", 1)[1]
+        for line in log.read_text().splitlines():
+            if line.startswith("TAPLAB lid tap "):
+                assert kind in overburden.RESELECTING_KINDS, (log, line)
+                words = line.split()
+                printed[int(words[3])] = int(words[5])
+    taps = json.loads((tiny_run / "summary.json").read_text())["taps"]
+    strong = [t["index"] for t in taps if t["stage"] in overburden.RESELECTING_KINDS]
+    first_gentle = min(t["index"] for t in taps if t["stage"] == "gentle")
+    assert sorted(printed) == strong
+    with h5py.File(tiny_run / "run.h5") as h5:
+        for tap, n_lid in printed.items():
+            z = h5[f"states/{tap - 1:06d}/particles/position"][:, 2]
+            assert n_lid == int(np.sum(overburden.top_layer(z, layer))), tap
+            assert 0 < n_lid < z.size
+    # the analysis reads back the layer the last strong tap before the probe chose
+    with RunData(tiny_run) as data:
+        layer, why = loaded_layer(data, "gentle")
+    last_strong = max(t for t in printed if t < first_gentle)
+    assert why == "" and layer.reselected and layer.chosen_at == last_strong - 1
+    assert layer.n_loaded == printed[last_strong]
 
 
 def test_gentle_tap_wall_load_follows_the_cell_like_a_wet_rigid_pile(tiny_run, tmp_path,

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import jinja2
+from taplab.workflow import overburden
 from taplab.workflow.dumps import PAIR_KEYWORDS, WALL_KEYWORDS
 from taplab.workflow.protocol import Prepare, Protocol, TapStage, stage_modulus
 from taplab.workflow.scene import Scene
@@ -237,6 +238,7 @@ def render_taps(proto: Protocol, stage_index: int, first_tap: int, last_tap: int
     ramp = modulus_ramp(e_prev, e_new) if resettle else []
     ctx.update({
         "restart_in": restart_in, "stage_kind": st.kind, "first_tap": first_tap,
+        "lid_reselect": scene.cell.lid_reselect and st.kind in overburden.RESELECTING_KINDS,
         "last_tap": last_tap, "amplitude": st.amplitude_m, "cycles": vib.cycles,
         "waveform": vib.waveform, "frequency": vib.frequency_hz, "envelope": vib.envelope,
         "gamma": vib.gamma(st.amplitude_m), "phases": phases,

@@ -25,7 +25,25 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 MODELS = ("janssen", "hydrostatic", "none")
+
+#: Stage kinds whose taps re-select the loaded top layer (``Cell.lid_reselect``): the strong
+#: taps, under which loaded beads sink. Gentle and null taps keep the layer the last strong tap
+#: left: a re-selection moves ~170 bead weights from bead to bead, and that jump alone keeps the
+#: gentle taps of the tiny pack from coming to rest.
+RESELECTING_KINDS = ("compact", "reset")
+
+
+def top_layer(z_m: np.ndarray, thickness_m: float) -> np.ndarray:
+    """The beads that carry the overburden: centres within ``thickness_m`` of the topmost.
+
+    The decks' own rule (``region ... block INF INF INF INF zmax-thickness INF``, bounds
+    included), applied to the heights ``z_m`` (m) of a pile at rest; a boolean mask.
+    """
+    z = np.asarray(z_m, dtype=float)
+    return z >= z.max() - thickness_m
 
 
 def hydraulic_diameter(width_m: float, thickness_m: float) -> float:

@@ -165,6 +165,17 @@ class Cell:
                                          "at 2 cm)")
     lid_layer_diameters: float = spec(1.5, lo=0.5, hi=10.0, doc="thickness of the top layer "
                                       "that carries the overburden")
+    lid_reselect: bool = spec(True, doc="re-select the loaded top layer from the pile at rest "
+                              "before every strong tap (compact and reset stages), so that "
+                              "the overburden stays on top; gentle and null taps keep the "
+                              "layer the last strong tap left; false "
+                              "keeps the beads chosen at preparation, which (each carrying "
+                              "~170 times its own buoyant weight in the reference window) "
+                              "sink through the pile under strong taps and leave an unloaded "
+                              "surface above them",
+                              source="docs/results.md, 2026-12-17: after 120 strong taps the "
+                              "median loaded bead had sunk 1.6 diameters and every bead the "
+                              "gentle taps moved was one of the unloaded ones above")
 
     def validate(self, path: str, source: str | None) -> None:
         return None
