@@ -17,7 +17,7 @@ gentle taps then moved by more than a tenth of a diameter was one of them (docs/
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -45,6 +45,8 @@ class LoadedLayer:
     unloaded_above
         Unloaded beads whose centre lies above the median loaded one's: a free surface
         the overburden does not reach.
+    ids
+        The loaded beads' ids (not in :meth:`as_dict`).
     """
 
     reselected: bool
@@ -53,6 +55,8 @@ class LoadedLayer:
     depth_median_d: float
     depth_max_d: float
     unloaded_above: int
+    ids: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False,
+                            compare=False)
 
     @property
     def unloaded_above_fraction(self) -> float:
@@ -60,10 +64,12 @@ class LoadedLayer:
         return self.unloaded_above / self.n_loaded
 
     def as_dict(self) -> dict[str, Any]:
-        return {**asdict(self), "unloaded_above_fraction": self.unloaded_above_fraction}
+        """The numbers, for fit.json."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "ids"}
+        return {**out, "unloaded_above_fraction": self.unloaded_above_fraction}
 
 
-def _sorted_state(data: RunData, tap: int) -> tuple[np.ndarray, np.ndarray]:
+def sorted_state(data: RunData, tap: int) -> tuple[np.ndarray, np.ndarray]:
     """Ids (ascending) and positions (m) of the kept state after ``tap``."""
     state = data.state(tap)
     ids = np.asarray(state.read("particles/id"))
@@ -102,9 +108,9 @@ def loaded_layer(data: RunData, probe_stage: str) -> tuple[LoadedLayer | None, s
     missing = [t for t in (chosen, first - 1) if t not in kept]
     if missing:
         return None, f"no kept state after tap {missing[0]} to read the loaded layer from"
-    ids0, pos0 = _sorted_state(data, chosen)
+    ids0, pos0 = sorted_state(data, chosen)
     loaded_ids = ids0[overburden.top_layer(pos0[:, 2], thickness)]
-    ids, pos = _sorted_state(data, first - 1)
+    ids, pos = sorted_state(data, first - 1)
     loaded = np.isin(ids, loaded_ids)
     z = pos[:, 2]
     d = float(derived["beads"]["diameter_m"])
@@ -113,4 +119,4 @@ def loaded_layer(data: RunData, probe_stage: str) -> tuple[LoadedLayer | None, s
     return LoadedLayer(reselected=reselect, chosen_at=chosen, n_loaded=int(loaded.sum()),
                        depth_median_d=float(np.median(depth)),
                        depth_max_d=float(depth.max()),
-                       unloaded_above=int(above.sum())), ""
+                       unloaded_above=int(above.sum()), ids=loaded_ids), ""

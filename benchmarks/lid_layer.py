@@ -21,54 +21,38 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from taplab.analysis.lid_layer import loaded_layer, sorted_state
 from taplab.workflow.rundata import RunData
 
-STRONG = ("compact", "reset")
 MOVED_DIAMETERS = 0.1
 
 
-def _positions(data: RunData, tap: int) -> tuple[np.ndarray, np.ndarray]:
-    """Ids (sorted) and positions of the kept state after ``tap``."""
-    state = data.state(tap)
-    ids = np.asarray(state._node["particles/id"])
-    order = np.argsort(ids)
-    return ids[order], np.asarray(state._node["particles/position"])[order]
-
-
 def pack_row(run: Path) -> dict:
-    """The numbers of one pack."""
+    """The numbers of one pack (``loaded_layer``'s, and who moved over the gentle taps)."""
     with RunData(run) as data:
-        cell = data.params["inputs"]["scene"]["cell"]
-        beads = data.params["scene"]["beads"]
-        reselect = bool(cell.get("lid_reselect", False))  # absent: a run before the key
-        layer_d = float(cell.get("lid_layer_diameters", 1.5))
+        layer, why = loaded_layer(data, "gentle")
+        if layer is None:
+            raise SystemExit(f"{run}: {why}")
         taps = data.taps
         index = np.asarray(taps["index"]).astype(int)
         stage = np.asarray(taps["stage"]).astype(str)
         kept = set(data.kept_taps())
-        gentle = [int(t) for t in index[stage == "gentle"] if int(t) in kept]
-        first_gentle = int(index[stage == "gentle"].min())
-        strong = index[np.isin(stage, STRONG) & (index < first_gentle)]
-        chosen = int(strong.max()) - 1 if reselect and strong.size else 0
-        ids0, p0 = _positions(data, chosen)
-        d = float(beads["diameter_m"])
-        z0 = p0[:, 2]
-        loaded = ids0[z0 >= z0.max() - layer_d * d]
-        ids, start = _positions(data, first_gentle - 1)
-        _, end = _positions(data, gentle[-1])
+        first = int(index[stage == "gentle"].min())
+        last = max(int(t) for t in index[stage == "gentle"] if int(t) in kept)
+        ids, start = sorted_state(data, first - 1)
+        _, end = sorted_state(data, last)
         phi = np.asarray(taps["phi_com"], dtype=float)
-    is_loaded = np.isin(ids, loaded)
+        d = float(data.params["scene"]["beads"]["diameter_m"])
+    loaded = np.isin(ids, layer.ids)
     z = start[:, 2]
-    depth = (z.max() - z[is_loaded]) / d
-    free_above = ~is_loaded & (z > np.median(z[is_loaded]))
+    free_above = ~loaded & (z > np.median(z[loaded]))
     moved = np.linalg.norm(end - start, axis=1) > MOVED_DIAMETERS * d
-    dphi = phi[index == gentle[-1]][0] - phi[index == first_gentle - 1][0]
-    return {"run": str(run), "reselect": reselect, "n": int(ids.size),
-            "loaded": int(is_loaded.sum()), "depth_median": float(np.median(depth)),
-            "depth_max": float(depth.max()), "free_above": int(free_above.sum()),
+    return {"run": str(run), "reselect": layer.reselected, "n": int(ids.size),
+            "loaded": layer.n_loaded, "depth_median": layer.depth_median_d,
+            "depth_max": layer.depth_max_d, "free_above": layer.unloaded_above,
             "moved_free_above": int((moved & free_above).sum()),
-            "moved_other": int((moved & ~free_above).sum()),
-            "gentle_taps": gentle[-1] - first_gentle + 1, "dphi_com": float(dphi)}
+            "moved_other": int((moved & ~free_above).sum()), "gentle_taps": last - first + 1,
+            "dphi_com": float(phi[index == last][0] - phi[index == first - 1][0])}
 
 
 def main(argv: list[str]) -> int:
