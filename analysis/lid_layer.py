@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 from taplab.workflow import overburden
+from taplab.workflow.errors import DataError
 from taplab.workflow.rundata import RunData
 
 #: The start of :func:`loaded_layer`'s reason when the run has no overburden to check.
@@ -108,10 +109,15 @@ def loaded_layer(data: RunData, probe_stage: str) -> tuple[LoadedLayer | None, s
     missing = [t for t in (chosen, first - 1) if t not in kept]
     if missing:
         return None, f"no kept state after tap {missing[0]} to read the loaded layer from"
-    ids0, pos0 = sorted_state(data, chosen)
+    try:
+        ids0, pos0 = sorted_state(data, chosen)
+        ids, pos = sorted_state(data, first - 1)
+    except DataError as exc:  # a state linking to a segment file that is gone
+        return None, str(exc)
     loaded_ids = ids0[overburden.top_layer(pos0[:, 2], thickness)]
-    ids, pos = sorted_state(data, first - 1)
     loaded = np.isin(ids, loaded_ids)
+    if not loaded.any():
+        return None, f"none of the beads loaded after tap {chosen} is in the state before the probe"
     z = pos[:, 2]
     d = float(derived["beads"]["diameter_m"])
     depth = (z.max() - z[loaded]) / d

@@ -3,6 +3,8 @@ checked against the deck's own relaxation in tests/test_run_tiny.py)."""
 
 from __future__ import annotations
 
+import h5py
+import numpy as np
 import pytest
 from taplab.analysis.controls import (
     MAX_GENTLE_DPHI,
@@ -13,8 +15,10 @@ from taplab.analysis.controls import (
     pack_controls,
     rest_block,
 )
-from taplab.analysis.lid_layer import NO_OVERBURDEN, LoadedLayer
+from taplab.analysis.lid_layer import NO_OVERBURDEN, LoadedLayer, loaded_layer
 from taplab.analysis.pipeline.fit_replicas import passing
+from taplab.workflow import store
+from taplab.workflow.rundata import RunData
 
 #: The overburden control's answer for a run without one: nothing to check, a pass.
 FREE = (None, NO_OVERBURDEN + " (a free surface)")
@@ -140,3 +144,47 @@ def test_an_overburden_that_sank_fails_and_one_not_read_is_unchecked():
     assert pack_controls(ok, "gentle")[1]["passed"] is None
     _, controls, messages = pack_controls(ok, "gentle", layer=(_layer(40), ""))
     assert controls["overburden"]["passed"] is False and controls["passed"] is False
+
+
+def _hand_run(root, reselect: bool | None, states: dict[int, np.ndarray]) -> None:
+    """A run directory with only what the loaded layer is read from: a 1 m bead diameter,
+    taps 1-2 strong, 3-4 gentle, and the kept states given (z of beads 1..n)."""
+    cell = {} if reselect is None else {"lid_reselect": reselect}
+    params = {"scene": {"lid_pressure_pa": 94.0, "beads": {"diameter_m": 1.0}},
+              "inputs": {"scene": {"cell": {**cell, "lid_layer_diameters": 1.5}}}}
+    root.mkdir()
+    store.write_json_atomic(root / "params.json", params)
+    with h5py.File(root / "run.h5", "w") as h5:
+        store.put(h5.create_group("taps"), "index", [1, 2, 3, 4], "1")
+        store.put(h5["taps"], "stage", ["compact", "compact", "gentle", "gentle"], "1")
+        for tap, z in states.items():
+            p = h5.create_group(f"states/{tap:06d}/particles")
+            store.put(p, "id", np.arange(1, z.size + 1), "1")
+            store.put(p, "position", np.column_stack([np.zeros_like(z)] * 2 + [z]), "m")
+
+
+def test_the_loaded_layer_is_read_back_by_the_decks_rule(tmp_path):
+    # ten beads one above the other, 0.5 d apart: the top layer (1.5 d) holds the top four
+    column = np.arange(10) * 0.5
+    sunk = column.copy()
+    sunk[6:] = column[6:] - 3.0  # the four loaded beads sink 3 d: six unloaded lie above
+    _hand_run(tmp_path / "old", None, {0: column, 1: column, 2: sunk})
+    with RunData(tmp_path / "old") as data:
+        layer, why = loaded_layer(data, "gentle")
+    assert why == "" and not layer.reselected and layer.chosen_at == 0
+    assert layer.n_loaded == 4 and sorted(layer.ids) == [7, 8, 9, 10]
+    # sunk: the loaded beads at z 0, 0.5, 1, 1.5, the top at 2.5 (bead 6)
+    assert layer.depth_median_d == pytest.approx(1.75) and layer.depth_max_d == 2.5
+    assert layer.unloaded_above == 4  # beads 3-6, above z = 0.75
+    assert overburden_block(layer)[0]["passed"] is False
+    # re-selected before the last strong tap (tap 2): from the state after tap 1
+    _hand_run(tmp_path / "new", True, {0: column, 1: sunk, 2: sunk})
+    with RunData(tmp_path / "new") as data:
+        layer, why = loaded_layer(data, "gentle")
+    assert layer.reselected and layer.chosen_at == 1 and layer.unloaded_above == 0
+    assert sorted(layer.ids) == [3, 4, 5, 6, 9, 10]  # z >= 1.0, the top at 2.5
+    # without the state it needs, unchecked
+    _hand_run(tmp_path / "gap", True, {0: column, 2: sunk})
+    with RunData(tmp_path / "gap") as data:
+        layer, why = loaded_layer(data, "gentle")
+    assert layer is None and "tap 1" in why
