@@ -191,7 +191,7 @@ def overburden_block(layer: LoadedLayer | None, why: str = ""
     Parameters
     ----------
     layer, why
-        :func:`taplab.analysis.lid_layer.loaded_layer`'s answer: the layer, or ``None`` and
+        :func:`taplab.analysis.pipeline.readers.loaded_layer`'s answer: the layer, or ``None`` and
         why it could not be read. ``why`` saying there is no overburden is a pass.
 
     Returns
@@ -207,12 +207,12 @@ def overburden_block(layer: LoadedLayer | None, why: str = ""
         return block, []
     block.update(layer.as_dict())
     block["passed"] = bool(layer.unloaded_above_fraction <= MAX_UNLOADED_ABOVE)
-    kept = "re-selected before each strong tap" if layer.reselected else "chosen at preparation"
+    how = ("re-selected before each strong tap" if layer.reselected else
+           "chosen at preparation; lid_reselect = true keeps the load on top")
     msgs = [] if block["passed"] else [
         f"the overburden sank into the pile: {layer.unloaded_above} unloaded beads lie above "
-        f"the median of the {layer.n_loaded} loaded ones ({kept}; at most "
-        f"{MAX_UNLOADED_ABOVE:g} per loaded bead), a free surface the gentle taps rearrange "
-        "(lid_reselect = true keeps the load on top)"]
+        f"the median of the {layer.n_loaded} loaded ones (at most {MAX_UNLOADED_ABOVE:g} per "
+        f"loaded bead), a free surface the gentle taps rearrange (the layer {how})"]
     return block, msgs
 
 
@@ -225,7 +225,7 @@ def pack_controls(taps: list[dict[str, Any]], probe_stage: str | None,
     Parameters
     ----------
     layer
-        :func:`taplab.analysis.lid_layer.loaded_layer`'s answer, for the overburden control;
+        :func:`taplab.analysis.pipeline.readers.loaded_layer`'s answer, for the overburden control;
         ``None``: not read (the control is then ``None``).
 
     Returns

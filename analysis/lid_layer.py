@@ -11,8 +11,9 @@ by a bead at the boundary: 56 read against 55 chosen on the reference window.)
 Loaded beads chosen once sink through the pile under strong taps: after 120 of them on the
 reference window, 34 and 44 unloaded beads lay above the median loaded one, and every bead the
 gentle taps then moved by more than a tenth of a diameter was one of them (docs/results.md,
-2026-12-17). :func:`loaded_layer` measures that, for the ``overburden`` control of
-:mod:`taplab.analysis.controls`.
+2026-12-17). :func:`measure` measures that from the arrays
+(:func:`taplab.analysis.pipeline.readers.loaded_layer` reads them from a run), for the
+``overburden`` control of :mod:`taplab.analysis.controls`.
 """
 
 from __future__ import annotations
@@ -22,10 +23,9 @@ from typing import Any
 
 import numpy as np
 from taplab.workflow import overburden
-from taplab.workflow.errors import DataError
-from taplab.workflow.rundata import RunData
 
-#: The start of :func:`loaded_layer`'s reason when the run has no overburden to check.
+#: How the reason given by :func:`taplab.analysis.pipeline.readers.loaded_layer` starts when
+#: the run has no overburden to check.
 NO_OVERBURDEN = "no overburden"
 
 
@@ -70,59 +70,35 @@ class LoadedLayer:
         return {**out, "unloaded_above_fraction": self.unloaded_above_fraction}
 
 
-def sorted_state(data: RunData, tap: int) -> tuple[np.ndarray, np.ndarray]:
-    """Ids (ascending) and positions (m) of the kept state after ``tap``."""
-    state = data.state(tap)
-    ids = np.asarray(state.read("particles/id"))
-    order = np.argsort(ids)
-    return ids[order], np.asarray(state.read("particles/position"))[order]
+def measure(chosen_ids: np.ndarray, chosen_z_m: np.ndarray, ids: np.ndarray, z_m: np.ndarray,
+            thickness_m: float, diameter_m: float, reselected: bool, chosen_at: int
+            ) -> LoadedLayer | None:
+    """The loaded layer chosen from one rest state, seen in a later one.
 
-
-def loaded_layer(data: RunData, probe_stage: str) -> tuple[LoadedLayer | None, str]:
-    """The loaded layer when ``probe_stage``'s first tap starts.
+    Parameters
+    ----------
+    chosen_ids, chosen_z_m
+        Bead ids and heights (m) of the state the layer was chosen from (the decks' rule,
+        :func:`taplab.workflow.overburden.top_layer`, with ``thickness_m``).
+    ids, z_m
+        The same of the state it is seen in (before the probe's first tap).
+    diameter_m
+        The mean bead diameter, the unit of the depths.
+    reselected, chosen_at
+        Recorded as they are (:class:`LoadedLayer`).
 
     Returns
     -------
-    layer, why
-        ``None`` and the reason when the run has no overburden, no such stage, or lacks a
-        kept state the answer needs (the state before the last strong tap ahead of the probe,
-        the state before the probe); else the layer and ``""``.
+    LoadedLayer or None
+        ``None`` when none of the chosen beads is in the later state.
     """
-    params = data.params
-    derived = params.get("scene", {})
-    if not derived.get("lid_pressure_pa"):
-        return None, NO_OVERBURDEN + " (a free surface)"
-    cell = params.get("inputs", {}).get("scene", {}).get("cell", {})
-    reselect = bool(cell.get("lid_reselect", False))  # absent: recorded before the key
-    thickness = float(cell.get("lid_layer_diameters", 1.5)) * float(
-        derived["beads"]["diameter_m"])
-    taps = data.taps
-    index = np.asarray(taps.get("index", []), dtype=int)
-    stage = np.asarray(taps.get("stage", [])).astype(str)
-    probe = index[stage == probe_stage]
-    if probe.size == 0:
-        return None, f"no {probe_stage} taps"
-    first = int(probe.min())
-    strong = index[np.isin(stage, overburden.RESELECTING_KINDS) & (index < first)]
-    chosen = int(strong.max()) - 1 if reselect and strong.size else 0
-    kept = set(data.kept_taps())
-    missing = [t for t in (chosen, first - 1) if t not in kept]
-    if missing:
-        return None, f"no kept state after tap {missing[0]} to read the loaded layer from"
-    try:
-        ids0, pos0 = sorted_state(data, chosen)
-        ids, pos = sorted_state(data, first - 1)
-    except DataError as exc:  # a state linking to a segment file that is gone
-        return None, str(exc)
-    loaded_ids = ids0[overburden.top_layer(pos0[:, 2], thickness)]
+    loaded_ids = np.asarray(chosen_ids)[overburden.top_layer(chosen_z_m, thickness_m)]
     loaded = np.isin(ids, loaded_ids)
     if not loaded.any():
-        return None, f"none of the beads loaded after tap {chosen} is in the state before the probe"
-    z = pos[:, 2]
-    d = float(derived["beads"]["diameter_m"])
-    depth = (z.max() - z[loaded]) / d
+        return None
+    z = np.asarray(z_m, dtype=float)
+    depth = (z.max() - z[loaded]) / diameter_m
     above = ~loaded & (z > np.median(z[loaded]))
-    return LoadedLayer(reselected=reselect, chosen_at=chosen, n_loaded=int(loaded.sum()),
-                       depth_median_d=float(np.median(depth)),
-                       depth_max_d=float(depth.max()),
-                       unloaded_above=int(above.sum()), ids=loaded_ids), ""
+    return LoadedLayer(reselected=reselected, chosen_at=chosen_at, n_loaded=int(loaded.sum()),
+                       depth_median_d=float(np.median(depth)), depth_max_d=float(depth.max()),
+                       unloaded_above=int(above.sum()), ids=loaded_ids)

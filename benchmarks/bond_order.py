@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 from scipy.special import sph_harm_y
-from taplab.analysis.lid_layer import sorted_state
+from taplab.analysis.pipeline.readers import sorted_state
 from taplab.workflow.rundata import RunData
 
 L = 6

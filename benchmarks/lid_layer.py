@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from taplab.analysis.lid_layer import loaded_layer, sorted_state
+from taplab.analysis.pipeline.readers import loaded_layer, sorted_state
 from taplab.workflow.rundata import RunData
 
 MOVED_DIAMETERS = 0.1

@@ -15,8 +15,9 @@ from taplab.analysis.controls import (
     pack_controls,
     rest_block,
 )
-from taplab.analysis.lid_layer import NO_OVERBURDEN, LoadedLayer, loaded_layer
+from taplab.analysis.lid_layer import NO_OVERBURDEN, LoadedLayer
 from taplab.analysis.pipeline.fit_replicas import passing
+from taplab.analysis.pipeline.readers import loaded_layer
 from taplab.workflow import store
 from taplab.workflow.rundata import RunData
 

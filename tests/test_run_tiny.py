@@ -9,7 +9,7 @@ import subprocess
 import h5py
 import numpy as np
 import pytest
-from taplab.analysis.lid_layer import loaded_layer
+from taplab.analysis.pipeline.readers import loaded_layer
 from taplab.workflow import deck, overburden, protocol
 from taplab.workflow.rundata import RunData
 

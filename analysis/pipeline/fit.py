@@ -17,7 +17,6 @@ from taplab.analysis import aging, dws
 from taplab.analysis.compaction import fit_compaction, phi_column, phi_s, phi_s_gauges
 from taplab.analysis.controls import pack_controls
 from taplab.analysis.figures import fit as fit_figures
-from taplab.analysis.lid_layer import loaded_layer
 from taplab.analysis.pipeline import fit_trap, readers
 from taplab.workflow import store
 from taplab.workflow.errors import ConfigError, DataError, InputError, TaplabError
@@ -222,7 +221,7 @@ def fit_run(root: str | Path, options: FitOptions | None = None) -> dict[str, An
         except DataError:
             summary_taps, summary_stages = [], []
         out["at_rest"], out["controls"], control_messages = pack_controls(
-            summary_taps, res.stage, summary_stages, loaded_layer(run, res.stage))
+            summary_taps, res.stage, summary_stages, readers.loaded_layer(run, res.stage))
         out["messages"] = messages + control_messages + run.notes
         figures = (_figures(run.layout.figures, opts, res, out, curve, contacts, trap)
                    if opts.figures else [])

@@ -1,5 +1,6 @@
 """What the pipeline reads from a run (:class:`~taplab.workflow.rundata.RunData`), turned into
-the physics modules' types: the bead material, contact states, rest states, the model inputs.
+the physics modules' types: the bead material, contact states, rest states, the model inputs,
+the loaded layer.
 
 The physics modules (:mod:`taplab.analysis.contacts`, ``yields``, ``aging``,
 ``model_compare``) take arrays and never open a run; this is where a run becomes those arrays.
@@ -10,8 +11,10 @@ from __future__ import annotations
 import numpy as np
 from taplab.analysis.aging import RestState
 from taplab.analysis.contacts import Material
+from taplab.analysis.lid_layer import NO_OVERBURDEN, LoadedLayer, measure
 from taplab.analysis.model_compare import DEMContacts
 from taplab.analysis.yields import ContactState
+from taplab.workflow import overburden
 from taplab.workflow.errors import DataError, InputError
 from taplab.workflow.layout import state_key
 from taplab.workflow.rundata import RunData, StateView
@@ -144,3 +147,57 @@ def dem_contacts(run: RunData, stage: str) -> tuple[DEMContacts | None, list[str
         msgs.append(f"contact statistics unusable: {exc}")
         c = DEMContacts(tw=tw[ok], F=F[ok], n_contacts=n[ok], sigma0=sigma0, mu=mu)
     return c, msgs
+
+
+def sorted_state(run: RunData, tap: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bead ids (ascending) and positions (m) of the kept state after ``tap``."""
+    state = run.state(tap)
+    ids = np.asarray(state.read("particles/id"))
+    order = np.argsort(ids)
+    return ids[order], np.asarray(state.read("particles/position"))[order]
+
+
+def loaded_layer(run: RunData, probe_stage: str) -> tuple[LoadedLayer | None, str]:
+    """The loaded layer when ``probe_stage``'s first tap starts (:mod:`taplab.analysis.lid_layer`).
+
+    It is chosen from the prepared pile (tap 0) when the run kept it (``lid_reselect = false``,
+    and every run recorded before the key), else from the pile before the last strong tap
+    ahead of the probe.
+
+    Returns
+    -------
+    layer, why
+        ``None`` and the reason when the run has no overburden, no such stage, or lacks a
+        kept state the answer needs (the state the layer was chosen from, the state before
+        the probe); else the layer and ``""``.
+    """
+    params = run.params
+    derived = params.get("scene", {})
+    if not derived.get("lid_pressure_pa"):
+        return None, NO_OVERBURDEN + " (a free surface)"
+    cell = params.get("inputs", {}).get("scene", {}).get("cell", {})
+    reselect = bool(cell.get("lid_reselect", False))  # absent: recorded before the key
+    d = float(derived["beads"]["diameter_m"])
+    taps = run.taps
+    index = np.asarray(taps.get("index", []), dtype=int)
+    stage = np.asarray(taps.get("stage", [])).astype(str)
+    probe = index[stage == probe_stage]
+    if probe.size == 0:
+        return None, f"no {probe_stage} taps"
+    first = int(probe.min())
+    strong = index[np.isin(stage, overburden.RESELECTING_KINDS) & (index < first)]
+    chosen = int(strong.max()) - 1 if reselect and strong.size else 0
+    kept = set(run.kept_taps())
+    missing = [t for t in (chosen, first - 1) if t not in kept]
+    if missing:
+        return None, f"no kept state after tap {missing[0]} to read the loaded layer from"
+    try:
+        ids0, pos0 = sorted_state(run, chosen)
+        ids, pos = sorted_state(run, first - 1)
+    except DataError as exc:  # a state linking to a segment file that is gone
+        return None, str(exc)
+    layer = measure(ids0, pos0[:, 2], ids, pos[:, 2],
+                    float(cell.get("lid_layer_diameters", 1.5)) * d, d, reselect, chosen)
+    if layer is None:
+        return None, f"none of the beads loaded after tap {chosen} is in the state before the probe"
+    return layer, ""
