@@ -1,6 +1,7 @@
 """Where the overburden sits, and who moves in the gentle taps (docs/results.md, 2026-12-17).
 
     .venv/bin/python benchmarks/lid_layer.py RUN [RUN ...] [--markdown]
+    .venv/bin/python benchmarks/lid_layer.py RUN [RUN ...] --strong-taps
 
 The overburden acts on the beads of the top layer (the centres within
 ``lid_layer_diameters`` of the topmost one). Which beads those are is read back from the kept
@@ -12,7 +13,9 @@ gentle stage: how many beads carry the load, how deep below the topmost centre t
 the deepest of them lie (in mean diameters), how many unloaded beads lie above the median
 loaded one, and over the gentle stage (first to last kept state): how many of those unloaded
 beads and how many of the others moved by more than a tenth of a diameter, and the packing
-change. Nothing is run.
+change. With ``--strong-taps`` (a run whose strong taps re-select the layer, all their
+states kept) it tells instead how far the layer each strong tap loaded had sunk by that tap's
+end: what re-selection leaves of the sinking. Nothing is run.
 """
 
 from __future__ import annotations
@@ -21,7 +24,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from taplab.analysis.lid_layer import measure
 from taplab.analysis.pipeline.readers import loaded_layer, sorted_state
+from taplab.workflow import overburden
 from taplab.workflow.rundata import RunData
 
 MOVED_DIAMETERS = 0.1
@@ -55,12 +60,40 @@ def pack_row(run: Path) -> dict:
             "dphi_com": float(phi[index == last][0] - phi[index == first - 1][0])}
 
 
+def strong_taps(run: Path) -> str:
+    """Within each strong tap of a re-selecting run: how far the layer it loaded sank."""
+    with RunData(run) as data:
+        d = float(data.params["scene"]["beads"]["diameter_m"])
+        layer_m = float(data.params["inputs"]["scene"]["cell"].get("lid_layer_diameters", 1.5)) * d
+        index = np.asarray(data.taps["index"]).astype(int)
+        stage = np.asarray(data.taps["stage"]).astype(str)
+        kept = set(data.kept_taps())
+        rows = []
+        for tap in index[np.isin(stage, overburden.RESELECTING_KINDS)]:
+            if tap - 1 not in kept or tap not in kept:
+                continue
+            ids0, p0 = sorted_state(data, int(tap) - 1)
+            ids1, p1 = sorted_state(data, int(tap))
+            layer = measure(ids0, p0[:, 2], ids1, p1[:, 2], layer_m, d, True, int(tap) - 1)
+            left = np.isin(ids1, layer.ids) & ~overburden.top_layer(p1[:, 2], layer_m)
+            rows.append((layer.n_loaded, int(left.sum()), layer.depth_max_d, layer.unloaded_above))
+    a = np.array(rows, dtype=float)
+    return (f"{run}: over {len(a)} strong taps, of ~{a[:, 0].mean():.0f} beads loaded before a "
+            f"tap {a[:, 1].mean():.1f} (at most {a[:, 1].max():.0f}) had left the layer after "
+            f"it; the deepest lay {a[:, 2].max():.2f} d below the top; unloaded beads above the "
+            f"median loaded one: at most {a[:, 3].max():.0f}")
+
+
 def main(argv: list[str]) -> int:
     markdown = "--markdown" in argv
-    runs = [Path(a) for a in argv if a != "--markdown"]
+    runs = [Path(a) for a in argv if a not in ("--markdown", "--strong-taps")]
     if not runs:
         print(__doc__)
         return 2
+    if "--strong-taps" in argv:
+        for run in runs:
+            print(strong_taps(run))
+        return 0
     if markdown:
         print("| run | layer | beads | loaded | depth of the loaded: median, deepest [d] | "
               "unloaded above | moved: of those, others | gentle taps | Δφ_com |")
