@@ -192,7 +192,8 @@ def overburden_block(layer: LoadedLayer | None, why: str = ""
     ----------
     layer, why
         :func:`taplab.analysis.pipeline.readers.loaded_layer`'s answer: the layer, or ``None`` and
-        why it could not be read. ``why`` saying there is no overburden is a pass.
+        why it could not be read. ``why`` equal to
+        :data:`~taplab.analysis.lid_layer.NO_OVERBURDEN` (no overburden) is a pass.
 
     Returns
     -------
@@ -203,7 +204,7 @@ def overburden_block(layer: LoadedLayer | None, why: str = ""
     block: dict[str, Any] = {"max_fraction": MAX_UNLOADED_ABOVE, "passed": None}
     if layer is None:
         block["message"] = why or "the loaded layer was not read"
-        block["passed"] = True if why.startswith(NO_OVERBURDEN) else None
+        block["passed"] = True if why == NO_OVERBURDEN else None
         return block, []
     block.update(layer.as_dict())
     block["passed"] = bool(layer.unloaded_above_fraction <= MAX_UNLOADED_ABOVE)

@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 from taplab.workflow import overburden
 
-#: How the reason given by :func:`taplab.analysis.pipeline.readers.loaded_layer` starts when
-#: the run has no overburden to check.
-NO_OVERBURDEN = "no overburden"
+#: The reason :func:`taplab.analysis.pipeline.readers.loaded_layer` gives for a run without an
+#: overburden: nothing to check, a pass.
+NO_OVERBURDEN = "no overburden (a free surface)"
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,8 @@ class LoadedLayer:
         Unloaded beads whose centre lies above the median loaded one's: a free surface
         the overburden does not reach.
     ids
-        The loaded beads' ids (not in :meth:`as_dict`).
+        The ids of the beads chosen to carry it, also any no longer in the later state (not
+        in :meth:`as_dict`).
     """
 
     reselected: bool

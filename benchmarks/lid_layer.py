@@ -48,10 +48,14 @@ def pack_row(run: Path) -> dict:
         _, end = sorted_state(data, last)
         phi = np.asarray(taps["phi_com"], dtype=float)
         d = float(data.params["scene"]["beads"]["diameter_m"])
+        period = data.window_size()[0] if data.periodic()[0] else None
     loaded = np.isin(ids, layer.ids)
     z = start[:, 2]
     free_above = ~loaded & (z > np.median(z[loaded]))
-    moved = np.linalg.norm(end - start, axis=1) > MOVED_DIAMETERS * d
+    step = end - start
+    if period:  # minimum image: a bead crossing the periodic boundary has not moved a period
+        step[:, 0] -= period * np.round(step[:, 0] / period)
+    moved = np.linalg.norm(step, axis=1) > MOVED_DIAMETERS * d
     return {"run": str(run), "reselect": layer.reselected, "n": int(ids.size),
             "loaded": layer.n_loaded, "depth_median": layer.depth_median_d,
             "depth_max": layer.depth_max_d, "free_above": layer.unloaded_above,
@@ -75,8 +79,12 @@ def strong_taps(run: Path) -> str:
             ids0, p0 = sorted_state(data, int(tap) - 1)
             ids1, p1 = sorted_state(data, int(tap))
             layer = measure(ids0, p0[:, 2], ids1, p1[:, 2], layer_m, d, True, int(tap) - 1)
+            if layer is None:
+                continue
             left = np.isin(ids1, layer.ids) & ~overburden.top_layer(p1[:, 2], layer_m)
             rows.append((layer.n_loaded, int(left.sum()), layer.depth_max_d, layer.unloaded_above))
+    if not rows:
+        return f"{run}: no strong tap with its states before and after kept"
     a = np.array(rows, dtype=float)
     return (f"{run}: over {len(a)} strong taps, of ~{a[:, 0].mean():.0f} beads loaded before a "
             f"tap {a[:, 1].mean():.1f} (at most {a[:, 1].max():.0f}) had left the layer after "

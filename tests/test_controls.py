@@ -22,7 +22,7 @@ from taplab.workflow import store
 from taplab.workflow.rundata import RunData
 
 #: The overburden control's answer for a run without one: nothing to check, a pass.
-FREE = (None, NO_OVERBURDEN + " (a free surface)")
+FREE = (None, NO_OVERBURDEN)
 
 
 def _taps(null_quiet: list[bool], probe_quiet: list[bool]) -> list[dict]:
@@ -168,7 +168,7 @@ def test_the_loaded_layer_is_read_back_by_the_decks_rule(tmp_path):
     # ten beads one above the other, 0.5 d apart: the top layer (1.5 d) holds the top four
     column = np.arange(10) * 0.5
     sunk = column.copy()
-    sunk[6:] = column[6:] - 3.0  # the four loaded beads sink 3 d: six unloaded lie above
+    sunk[6:] = column[6:] - 3.0  # the four loaded beads sink 3 d, below four unloaded ones
     _hand_run(tmp_path / "old", None, {0: column, 1: column, 2: sunk})
     with RunData(tmp_path / "old") as data:
         layer, why = loaded_layer(data, "gentle")
@@ -178,14 +178,24 @@ def test_the_loaded_layer_is_read_back_by_the_decks_rule(tmp_path):
     assert layer.depth_median_d == pytest.approx(1.75) and layer.depth_max_d == 2.5
     assert layer.unloaded_above == 4  # beads 3-6, above z = 0.75
     assert overburden_block(layer)[0]["passed"] is False
-    # re-selected before the last strong tap (tap 2): from the state after tap 1
-    _hand_run(tmp_path / "new", True, {0: column, 1: sunk, 2: sunk})
+    # re-selected before the last strong tap (tap 2): from the state after tap 1, where the
+    # top is 2.5 and the layer z >= 1.0; after tap 2 beads 1 and 2 lie on top at 3 and 3.5
+    lifted = sunk.copy()
+    lifted[:2] = [3.0, 3.5]
+    _hand_run(tmp_path / "new", True, {0: column, 1: sunk, 2: lifted})
     with RunData(tmp_path / "new") as data:
         layer, why = loaded_layer(data, "gentle")
-    assert layer.reselected and layer.chosen_at == 1 and layer.unloaded_above == 0
-    assert sorted(layer.ids) == [3, 4, 5, 6, 9, 10]  # z >= 1.0, the top at 2.5
+    assert layer.reselected and layer.chosen_at == 1
+    assert sorted(layer.ids) == [3, 4, 5, 6, 9, 10]
+    assert layer.unloaded_above == 2  # beads 1 and 2, above the loaded median 1.5
+    assert layer.depth_median_d == pytest.approx(2.0) and layer.depth_max_d == 2.5
     # without the state it needs, unchecked
     _hand_run(tmp_path / "gap", True, {0: column, 2: sunk})
     with RunData(tmp_path / "gap") as data:
         layer, why = loaded_layer(data, "gentle")
     assert layer is None and "tap 1" in why
+    # parameters that do not record the overburden: unchecked, not a free surface's pass
+    store.write_json_atomic(tmp_path / "gap" / "params.json", {})
+    with RunData(tmp_path / "gap") as data:
+        layer, why = loaded_layer(data, "gentle")
+    assert layer is None and overburden_block(layer, why)[0]["passed"] is None

@@ -215,8 +215,8 @@ def test_strong_taps_load_the_top_layer_of_the_pile_as_it_lies(tiny_run):
     """Before each strong tap the overburden goes to the beads within lid_layer_diameters of
     the topmost centre, read from the pile at rest after the previous tap; gentle taps keep
     that layer. The count LIGGGHTS prints is compared with the same rule applied to the kept
-    state: integers, so exact (the kept positions carry 15 digits; no centre lies within
-    round-off of the boundary in this pack)."""
+    state: integers, so exact (the kept positions carry 12 significant digits, %.12g, 1e-16 m
+    here; no centre lies that close to the boundary in this pack)."""
     proto = protocol.read("tiny")
     layer = proto.scene.cell.lid_layer_diameters * proto.scene.beads.diameter_m
     assert proto.scene.cell.lid_reselect

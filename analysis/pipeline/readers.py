@@ -18,6 +18,7 @@ from taplab.workflow import overburden
 from taplab.workflow.errors import DataError, InputError
 from taplab.workflow.layout import state_key
 from taplab.workflow.rundata import RunData, StateView
+from taplab.workflow.scene import Cell
 
 
 def material(run: RunData, tap: int | None = None) -> Material:
@@ -149,6 +150,10 @@ def dem_contacts(run: RunData, stage: str) -> tuple[DEMContacts | None, list[str
     return c, msgs
 
 
+#: The layer's thickness in runs recorded without it: the key's default.
+LID_LAYER_DIAMETERS = Cell.lid_layer_diameters
+
+
 def sorted_state(run: RunData, tap: int) -> tuple[np.ndarray, np.ndarray]:
     """Bead ids (ascending) and positions (m) of the kept state after ``tap``."""
     state = run.state(tap)
@@ -157,36 +162,45 @@ def sorted_state(run: RunData, tap: int) -> tuple[np.ndarray, np.ndarray]:
     return ids[order], np.asarray(state.read("particles/position"))[order]
 
 
-def loaded_layer(run: RunData, probe_stage: str) -> tuple[LoadedLayer | None, str]:
+def loaded_layer(run: RunData, probe_stage: str | None) -> tuple[LoadedLayer | None, str]:
     """The loaded layer when ``probe_stage``'s first tap starts (:mod:`taplab.analysis.lid_layer`).
 
     It is chosen from the prepared pile (tap 0) when the run kept it (``lid_reselect = false``,
-    and every run recorded before the key), else from the pile before the last strong tap
-    ahead of the probe.
+    and every run recorded before the key) or had no strong tap up to the probe's first, else
+    from the pile before the last strong tap up to it (the probe's own first tap, when the
+    probe is a strong stage). A strong stage whose first tap follows a modulus ramp re-selects
+    from the re-settled pile, which no kept state holds: the state after the tap before stands
+    for it (the shipped protocols ramp only before null stages).
 
     Returns
     -------
     layer, why
-        ``None`` and the reason when the run has no overburden, no such stage, or lacks a
-        kept state the answer needs (the state the layer was chosen from, the state before
-        the probe); else the layer and ``""``.
+        ``None`` and :data:`~taplab.analysis.lid_layer.NO_OVERBURDEN` when the run has no
+        overburden; ``None`` and the reason when its parameters do not record it, there is no
+        such stage, or a kept state the answer needs is missing (the state the layer was chosen
+        from, the state before the probe); else the layer and ``""``.
     """
-    params = run.params
-    derived = params.get("scene", {})
-    if not derived.get("lid_pressure_pa"):
-        return None, NO_OVERBURDEN + " (a free surface)"
-    cell = params.get("inputs", {}).get("scene", {}).get("cell", {})
-    reselect = bool(cell.get("lid_reselect", False))  # absent: recorded before the key
-    d = float(derived["beads"]["diameter_m"])
+    scene = run.params.get("scene")
+    beads = scene.get("beads") if isinstance(scene, dict) else None
+    lid = scene.get("lid_pressure_pa") if isinstance(scene, dict) else None
+    d = beads.get("diameter_m") if isinstance(beads, dict) else None
+    if not isinstance(lid, (int, float)) or not isinstance(d, (int, float)):
+        return None, "the run's parameters do not record the overburden and the bead diameter"
+    if lid == 0:
+        return None, NO_OVERBURDEN
+    cell = run.params.get("inputs", {}).get("scene", {}).get("cell", {})
     taps = run.taps
     index = np.asarray(taps.get("index", []), dtype=int)
     stage = np.asarray(taps.get("stage", [])).astype(str)
+    if probe_stage is None or index.shape != stage.shape:
+        return None, "no probing stage in the tap table"
     probe = index[stage == probe_stage]
     if probe.size == 0:
         return None, f"no {probe_stage} taps"
     first = int(probe.min())
-    strong = index[np.isin(stage, overburden.RESELECTING_KINDS) & (index < first)]
-    chosen = int(strong.max()) - 1 if reselect and strong.size else 0
+    strong = index[np.isin(stage, overburden.RESELECTING_KINDS) & (index <= first)]
+    reselected = bool(cell.get("lid_reselect", False)) and strong.size > 0  # absent: before it
+    chosen = int(strong.max()) - 1 if reselected else 0
     kept = set(run.kept_taps())
     missing = [t for t in (chosen, first - 1) if t not in kept]
     if missing:
@@ -196,8 +210,8 @@ def loaded_layer(run: RunData, probe_stage: str) -> tuple[LoadedLayer | None, st
         ids, pos = sorted_state(run, first - 1)
     except DataError as exc:  # a state linking to a segment file that is gone
         return None, str(exc)
-    layer = measure(ids0, pos0[:, 2], ids, pos[:, 2],
-                    float(cell.get("lid_layer_diameters", 1.5)) * d, d, reselect, chosen)
+    thickness = float(cell.get("lid_layer_diameters", LID_LAYER_DIAMETERS)) * float(d)
+    layer = measure(ids0, pos0[:, 2], ids, pos[:, 2], thickness, float(d), reselected, chosen)
     if layer is None:
         return None, f"none of the beads loaded after tap {chosen} is in the state before the probe"
     return layer, ""
