@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 from taplab.analysis.lid_layer import measure
-from taplab.analysis.pipeline.readers import loaded_layer, sorted_state
+from taplab.analysis.pipeline.readers import LID_LAYER_DIAMETERS, loaded_layer, sorted_state
 from taplab.workflow import overburden
 from taplab.workflow.rundata import RunData
 
@@ -68,7 +68,8 @@ def strong_taps(run: Path) -> str:
     """Within each strong tap of a re-selecting run: how far the layer it loaded sank."""
     with RunData(run) as data:
         d = float(data.params["scene"]["beads"]["diameter_m"])
-        layer_m = float(data.params["inputs"]["scene"]["cell"].get("lid_layer_diameters", 1.5)) * d
+        cell = data.params["inputs"]["scene"]["cell"]
+        layer_m = float(cell.get("lid_layer_diameters", LID_LAYER_DIAMETERS)) * d
         index = np.asarray(data.taps["index"]).astype(int)
         stage = np.asarray(data.taps["stage"]).astype(str)
         kept = set(data.kept_taps())
