@@ -3,17 +3,17 @@
     .venv/bin/python benchmarks/lid_layer.py RUN [RUN ...] [--markdown]
     .venv/bin/python benchmarks/lid_layer.py RUN [RUN ...] --strong-taps
 
-The overburden acts on the beads of the top layer (the centres within
-``lid_layer_diameters`` of the topmost one). Which beads those are is read back from the kept
-states by the decks' own rule: the layer of the prepared pile when the run kept it
-(``lid_reselect = false``, every run before 2026-12-17), the layer of the pile before its
-last strong tap when each strong tap re-selected it. For each run directory (one pack, with
-kept states before every strong tap and around the gentle taps) it prints, at the start of the
-gentle stage: how many beads carry the load, how deep below the topmost centre the median and
-the deepest of them lie (in mean diameters), how many unloaded beads lie above the median
-loaded one, and over the gentle stage (first to last kept state): how many of those unloaded
-beads and how many of the others moved by more than a tenth of a diameter, and the packing
-change. With ``--strong-taps`` (a run whose strong taps re-select the layer, all their
+The overburden acts on the beads of the top layer (the centres within ``lid_layer_diameters``
+of the topmost one). Which beads those are, the kept states say (``particles/loaded``); states
+recorded before that column are read by the decks' own rule: the layer of the prepared pile
+when the run kept it (``lid_reselect = false``, every run before 2026-12-17), the layer of the
+pile before its last strong tap when each strong tap re-selected it. For each run directory
+(one pack, with kept states before every strong tap and around the gentle taps) it prints, at
+the start of the gentle stage: how many beads carry the load, how deep below the topmost centre
+the median and the deepest of them lie (in mean diameters), how many unloaded beads lie above
+the median loaded one, and over the gentle stage (first to last kept state): how many of those
+unloaded beads and how many of the others moved by more than a tenth of a diameter, and the
+packing change. With ``--strong-taps`` (a run whose strong taps re-select the layer, all their
 states kept) it tells instead how far the layer each strong tap loaded had sunk by that tap's
 end: what re-selection leaves of the sinking. Nothing is run.
 """
@@ -24,8 +24,13 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from taplab.analysis.lid_layer import measure
-from taplab.analysis.pipeline.readers import LID_LAYER_DIAMETERS, loaded_layer, sorted_state
+from taplab.analysis.lid_layer import by_rule, measure
+from taplab.analysis.pipeline.readers import (
+    LID_LAYER_DIAMETERS,
+    loaded_beads,
+    loaded_layer,
+    sorted_state,
+)
 from taplab.workflow import overburden
 from taplab.workflow.rundata import RunData
 
@@ -49,9 +54,7 @@ def pack_row(run: Path) -> dict:
         phi = np.asarray(taps["phi_com"], dtype=float)
         d = float(data.params["scene"]["beads"]["diameter_m"])
         period = data.window_size()[0] if data.periodic()[0] else None
-    loaded = np.isin(ids, layer.ids)
-    z = start[:, 2]
-    free_above = ~loaded & (z > np.median(z[loaded]))
+    free_above = np.isin(ids, layer.above_ids)
     step = end - start
     if period:  # minimum image: a bead crossing the periodic boundary has not moved a period
         step[:, 0] -= period * np.round(step[:, 0] / period)
@@ -79,10 +82,15 @@ def strong_taps(run: Path) -> str:
                 continue
             ids0, p0 = sorted_state(data, int(tap) - 1)
             ids1, p1 = sorted_state(data, int(tap))
-            layer = measure(ids0, p0[:, 2], ids1, p1[:, 2], layer_m, d, True, int(tap) - 1)
+            # the group the tap loaded: dumped with its end state, or by the decks' rule
+            loaded = loaded_beads(data, int(tap))
+            source = "dumped" if loaded is not None else "rule"
+            if loaded is None:
+                loaded = by_rule(ids0, p0[:, 2], layer_m, ids1)
+            layer = measure(ids1, p1[:, 2], loaded, d, True, int(tap) - 1, source)
             if layer is None:
                 continue
-            left = np.isin(ids1, layer.ids) & ~overburden.top_layer(p1[:, 2], layer_m)
+            left = loaded & ~overburden.top_layer(p1[:, 2], layer_m)
             rows.append((layer.n_loaded, int(left.sum()), layer.depth_max_d, layer.unloaded_above))
     if not rows:
         return f"{run}: no strong tap with its states before and after kept"

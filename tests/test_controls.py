@@ -123,7 +123,8 @@ def test_a_probe_that_slid_nothing_leaves_the_null_control_unchecked():
 
 
 def _layer(unloaded_above: int, n_loaded: int = 50) -> LoadedLayer:
-    return LoadedLayer(reselected=False, chosen_at=0, n_loaded=n_loaded, depth_median_d=0.8,
+    return LoadedLayer(reselected=False, chosen_at=0, source="dumped", n_loaded=n_loaded,
+                       depth_median_d=0.8,
                        depth_max_d=1.5, unloaded_above=unloaded_above)
 
 
@@ -147,9 +148,11 @@ def test_an_overburden_that_sank_fails_and_one_not_read_is_unchecked():
     assert controls["overburden"]["passed"] is False and controls["passed"] is False
 
 
-def _hand_run(root, reselect: bool | None, states: dict[int, np.ndarray]) -> None:
+def _hand_run(root, reselect: bool | None, states: dict[int, np.ndarray],
+              loaded: dict[int, np.ndarray] | None = None) -> None:
     """A run directory with only what the loaded layer is read from: a 1 m bead diameter,
-    taps 1-2 strong, 3-4 gentle, and the kept states given (z of beads 1..n)."""
+    taps 1-2 strong, 3-4 gentle, and the kept states given (z of beads 1..n; with
+    ``loaded``, the dumped group of those states)."""
     cell = {} if reselect is None else {"lid_reselect": reselect}
     params = {"scene": {"lid_pressure_pa": 94.0, "beads": {"diameter_m": 1.0}},
               "inputs": {"scene": {"cell": {**cell, "lid_layer_diameters": 1.5}}}}
@@ -162,6 +165,34 @@ def _hand_run(root, reselect: bool | None, states: dict[int, np.ndarray]) -> Non
             p = h5.create_group(f"states/{tap:06d}/particles")
             store.put(p, "id", np.arange(1, z.size + 1), "1")
             store.put(p, "position", np.column_stack([np.zeros_like(z)] * 2 + [z]), "m")
+            if loaded and tap in loaded:
+                store.put(p, "loaded", loaded[tap].astype(np.int8), "1")
+
+
+def test_a_dumped_group_is_read_as_it_is_and_a_strong_probe_by_the_rule(tmp_path):
+    # the state before the probe names its loaded beads: beads 1, 2 and 10 (not the rule's
+    # top four), so the layer is theirs, whatever the positions say
+    column = np.arange(10) * 0.5
+    group = np.isin(np.arange(1, 11), [1, 2, 10])
+    _hand_run(tmp_path / "dumped", True, {1: column, 2: column}, loaded={2: group})
+    with RunData(tmp_path / "dumped") as data:
+        layer, why = loaded_layer(data, "gentle")
+        assert why == "" and layer.source == "dumped" and sorted(layer.ids) == [1, 2, 10]
+        # median loaded z = 0.5 (bead 2): beads 3-9 lie above it, unloaded
+        assert layer.unloaded_above == 7 and sorted(layer.above_ids) == list(range(3, 10))
+        assert layer.depth_max_d == pytest.approx(4.5)
+    # a strong probe re-selects at its own first tap: the group dumped before it is the old
+    # one, so the rule reads the layer from the state before that tap
+    _hand_run(tmp_path / "strong", True, {0: column, 1: column}, loaded={0: group, 1: group})
+    with RunData(tmp_path / "strong") as data:
+        layer, why = loaded_layer(data, "compact")
+    assert why == "" and layer.source == "rule" and layer.chosen_at == 0
+    assert sorted(layer.ids) == [7, 8, 9, 10] and layer.unloaded_above == 0
+    # a dumped group with no bead in it: no overburden to read, said so
+    _hand_run(tmp_path / "empty", True, {2: column}, loaded={2: np.zeros(10, bool)})
+    with RunData(tmp_path / "empty") as data:
+        layer, why = loaded_layer(data, "gentle")
+    assert layer is None and "no bead carries the overburden" in why
 
 
 def test_the_loaded_layer_is_read_back_by_the_decks_rule(tmp_path):
@@ -173,6 +204,7 @@ def test_the_loaded_layer_is_read_back_by_the_decks_rule(tmp_path):
     with RunData(tmp_path / "old") as data:
         layer, why = loaded_layer(data, "gentle")
     assert why == "" and not layer.reselected and layer.chosen_at == 0
+    assert layer.source == "rule"
     assert layer.n_loaded == 4 and sorted(layer.ids) == [7, 8, 9, 10]
     # sunk: the loaded beads at z 0, 0.5, 1, 1.5, the top at 2.5 (bead 6)
     assert layer.depth_median_d == pytest.approx(1.75) and layer.depth_max_d == 2.5
@@ -185,7 +217,7 @@ def test_the_loaded_layer_is_read_back_by_the_decks_rule(tmp_path):
     _hand_run(tmp_path / "new", True, {0: column, 1: sunk, 2: lifted})
     with RunData(tmp_path / "new") as data:
         layer, why = loaded_layer(data, "gentle")
-    assert layer.reselected and layer.chosen_at == 1
+    assert layer.reselected and layer.chosen_at == 1 and layer.source == "rule"
     assert sorted(layer.ids) == [3, 4, 5, 6, 9, 10]
     assert layer.unloaded_above == 2  # beads 1 and 2, above the loaded median 1.5
     assert layer.depth_median_d == pytest.approx(2.0) and layer.depth_max_d == 2.5

@@ -9,7 +9,7 @@ import subprocess
 import h5py
 import numpy as np
 import pytest
-from taplab.analysis.pipeline.readers import loaded_layer
+from taplab.analysis.pipeline.readers import loaded_beads, loaded_layer, sorted_state
 from taplab.workflow import deck, overburden, protocol
 from taplab.workflow.rundata import RunData
 
@@ -214,9 +214,10 @@ def test_overburden_on_the_top_layer_is_carried_by_the_walls(tmp_path, monkeypat
 def test_strong_taps_load_the_top_layer_of_the_pile_as_it_lies(tiny_run):
     """Before each strong tap the overburden goes to the beads within lid_layer_diameters of
     the topmost centre, read from the pile at rest after the previous tap; gentle taps keep
-    that layer. The count LIGGGHTS prints is compared with the same rule applied to the kept
-    state: integers, so exact (the kept positions carry 12 significant digits, %.12g, 1e-16 m
-    here; no centre lies that close to the boundary in this pack)."""
+    that layer. The count LIGGGHTS prints, and the group it dumps with each kept state, are
+    compared with the same rule applied to the kept state: integers, so exact (the kept
+    positions carry 12 significant digits, %.12g, 1e-16 m here; no centre lies that close to
+    the boundary in this pack)."""
     proto = protocol.read("tiny")
     layer = proto.scene.cell.lid_layer_diameters * proto.scene.beads.diameter_m
     assert proto.scene.cell.lid_reselect
@@ -232,17 +233,29 @@ def test_strong_taps_load_the_top_layer_of_the_pile_as_it_lies(tiny_run):
     strong = [t["index"] for t in taps if t["stage"] in overburden.RESELECTING_KINDS]
     first_gentle = min(t["index"] for t in taps if t["stage"] == "gentle")
     assert sorted(printed) == strong
-    with h5py.File(tiny_run / "run.h5") as h5:
-        for tap, n_lid in printed.items():
-            z = h5[f"states/{tap - 1:06d}/particles/position"][:, 2]
-            assert n_lid == int(np.sum(overburden.top_layer(z, layer))), tap
-            assert 0 < n_lid < z.size
-    # the analysis reads back the layer the last strong tap before the probe chose
+    # summary.json records each tap's count: a strong tap's own, a gentle tap the last one's
+    count = None
+    for t in taps:
+        count = printed.get(t["index"], count)
+        assert t["loaded_beads"] == count, t["index"]
     with RunData(tiny_run) as data:
+        for tap, n_lid in printed.items():
+            ids, pos = sorted_state(data, tap - 1)
+            rule = overburden.top_layer(pos[:, 2], layer)
+            assert n_lid == int(np.sum(rule)), tap
+            assert 0 < n_lid < ids.size
+            # the group LIGGGHTS dumped with the tap's end state is the one the rule chose
+            np.testing.assert_array_equal(loaded_beads(data, tap), rule, err_msg=str(tap))
+        # gentle taps keep the group the last strong tap left
+        for t in taps:
+            if t["stage"] == "gentle":
+                np.testing.assert_array_equal(loaded_beads(data, t["index"]),
+                                              loaded_beads(data, t["index"] - 1))
+        # the analysis reads back the layer the last strong tap before the probe chose
         layer, why = loaded_layer(data, "gentle")
-    last_strong = max(t for t in printed if t < first_gentle)
-    assert why == "" and layer.reselected and layer.chosen_at == last_strong - 1
-    assert layer.n_loaded == printed[last_strong]
+        last_strong = max(t for t in printed if t < first_gentle)
+        assert why == "" and layer.reselected and layer.chosen_at == last_strong - 1
+        assert layer.source == "dumped" and layer.n_loaded == printed[last_strong]
 
 
 def test_gentle_tap_wall_load_follows_the_cell_like_a_wet_rigid_pile(tiny_run, tmp_path,

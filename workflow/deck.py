@@ -140,6 +140,9 @@ def _common(proto: Protocol, stage_index: int, np_ranks: int, contacts: bool) ->
         # has no 'balance', and change_box is refused after read_restart, so split x and y only.
         procs = "* * 1" if scene.numerics.processors == "auto" else scene.numerics.processors
     prep = proto.stages[0]
+    wx, wy = scene.cell.window(b)[:2]
+    lid = scene.lid_pressure() * wx * wy
+    particle_cols = PARTICLE_COLUMNS + ((overburden.LOADED_COLUMN,) if lid else ())
     return {
         "stage_key": proto.stage_hash(stage_index), "stage_index": stage_index,
         "boundary": " ".join(["p" if scene.cell.periodic_x else "f",
@@ -162,11 +165,12 @@ def _common(proto: Protocol, stage_index: int, np_ranks: int, contacts: bool) ->
         "max_checks": max(1, math.ceil(rel.max_s / (check_steps * dt) - 1e-9)),
         "dump_dir": DUMP_DIR, "pair_columns": pair_cols, "pair_format": pair_fmt,
         "wall_columns": wall_cols, "wall_format": wall_fmt,
-        "particle_format": _PARTICLE_FORMAT,
+        "particle_columns": " ".join(particle_cols),
+        "particle_format": _PARTICLE_FORMAT + (" %.0f" if lid else ""),
         "pair_keywords": " ".join(PAIR_KEYWORDS), "wall_keywords": " ".join(WALL_KEYWORDS),
         "steps_per_period": nper,
         "n_particles": n, "restart_out": "end.restart",
-        "lid_force": scene.lid_pressure() * scene.cell.window(b)[0] * scene.cell.window(b)[1],
+        "lid_force": lid,
         "lid_layer": scene.cell.lid_layer_diameters * b.diameter_m,
     }
 

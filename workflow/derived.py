@@ -253,7 +253,8 @@ def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
         "np": np, "timestep_s": dt, "steps_per_period": steps_per_period,
         "clock": "taps", "stages": stages,
         "initial": {k: segs.initial.get(k) for k in ("phi_surface", "phi_bulk", "phi_com",
-                                                      "wall_load_N", "kinetic_energy_J")},
+                                                      "wall_load_N", "kinetic_energy_J",
+                                                      "loaded_beads")},
         "taps": records,
     }
     mark_quiet_summary(summary, scene.quiet_energy())

@@ -13,13 +13,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from taplab.workflow import dumps, layout, store
+from taplab.workflow import dumps, layout, overburden, store
 from taplab.workflow.errors import SimulationError
 from taplab.workflow.packing import Window, phi_bulk, phi_surface
 
 _DUMP_RE = re.compile(r"(particles|pairs|walls)_(\d+)\.dump$")
 
-_PARTICLE_UNITS = {"id": "1", "type": "1", "position": "m", "radius": "m", "velocity": "m/s"}
+_PARTICLE_UNITS = {"id": "1", "type": "1", "position": "m", "radius": "m", "velocity": "m/s",
+                   "loaded": "1"}
 _PAIR_UNITS = {"id_i": "1", "id_j": "1", "periodic": "1", "pos_i": "m", "pos_j": "m",
                "force": "N", "force_normal": "N", "force_tangential": "N", "history": "m",
                "overlap": "m"}
@@ -84,6 +85,8 @@ def ingest_segment(seg_dir: Path, window: Window, stage: str, dt: float,
                 snap = dumps.read_custom(kinds["particles"])
                 cols = {k: snap[k] for k in ("id", "type", "position", "radius", "velocity")
                         if k in snap}
+                if overburden.LOADED_COLUMN in snap:  # 1 for a bead carrying the overburden
+                    cols["loaded"] = np.rint(snap[overburden.LOADED_COLUMN]).astype(np.int8)
                 order = np.argsort(cols["id"])
                 cols = {k: v[order] for k, v in cols.items()}
                 _write_group(grp.require_group("particles"), cols, _PARTICLE_UNITS)

@@ -233,7 +233,7 @@ def parse_tap_mark(line: str) -> dict[str, float]:
     parts = line.split()[1:]
     out: dict[str, float] = {}
     for key, val in zip(parts[::2], parts[1::2], strict=False):
-        out[key] = int(val) if key in ("tap", "step") else float(val)
+        out[key] = int(val) if key in ("tap", "step", "nlid") else float(val)
     return out
 
 

@@ -35,6 +35,12 @@ MODELS = ("janssen", "hydrostatic", "none")
 #: gentle taps of the tiny pack from coming to rest.
 RESELECTING_KINDS = ("compact", "reset")
 
+#: With an overburden the particle dumps carry one more column, an atom-style ``gmask(lid)``
+#: variable: 1 for a bead of the loaded group as LIGGGHTS holds it, 0 otherwise. It is stored
+#: as ``particles/loaded`` of each kept state, and the analysis reads the loaded layer from it
+#: rather than re-deriving it from the positions by :func:`top_layer`.
+LOADED_COLUMN = "v_loaded"
+
 
 def top_layer(z_m: np.ndarray, thickness_m: float) -> np.ndarray:
     """The beads that carry the overburden: centres within ``thickness_m`` of the topmost.

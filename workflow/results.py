@@ -22,6 +22,8 @@ TAP_COLUMNS: dict[str, tuple[str, str]] = {
     "phi_bulk": ("1", "packing fraction in a bulk window"),
     "phi_com": ("1", "packing fraction of a uniform pile with the same centre of mass"),
     "sliding_fraction": ("1", "fraction of contacts that yielded in the tap (analyze)"),
+    "loaded_beads": ("1", "beads carrying the overburden in the tap (NaN: no overburden, or "
+                          "recorded before the count was)"),
     "quiet": ("1", "1 if the pile came to rest after the tap (kinetic energy below the quiet "
                    "threshold), 0 if the relaxation cap ended it"),
 }

@@ -325,6 +325,7 @@ class Runner:
             "phi_com": ingest.phi_from_com(mark["zcm"], bead_volume, self.window)
             if bead_volume else None,
             "sliding_fraction": None,
+            "loaded_beads": int(mark["nlid"]) if "nlid" in mark else None,
             "kept_particles": bool(f.get("kept_particles")),
             "kept_contacts": bool(f.get("kept_contacts")),
         }

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from taplab.analysis.aging import RestState
 from taplab.analysis.contacts import Material
-from taplab.analysis.lid_layer import NO_OVERBURDEN, LoadedLayer, measure
+from taplab.analysis.lid_layer import NO_OVERBURDEN, LoadedLayer, by_rule, measure
 from taplab.analysis.model_compare import DEMContacts
 from taplab.analysis.yields import ContactState
 from taplab.workflow import overburden
@@ -162,23 +162,37 @@ def sorted_state(run: RunData, tap: int) -> tuple[np.ndarray, np.ndarray]:
     return ids[order], np.asarray(state.read("particles/position"))[order]
 
 
+def loaded_beads(run: RunData, tap: int) -> np.ndarray | None:
+    """Which beads carried the overburden in the kept state after ``tap``, in ascending id
+    order (:func:`sorted_state`'s); ``None`` for a state recorded without the column."""
+    state = run.state(tap)
+    loaded = state.get("particles/loaded")
+    if loaded is None:
+        return None
+    ids = np.asarray(state.read("particles/id"))
+    return np.asarray(loaded)[np.argsort(ids)] != 0
+
+
 def loaded_layer(run: RunData, probe_stage: str | None) -> tuple[LoadedLayer | None, str]:
     """The loaded layer when ``probe_stage``'s first tap starts (:mod:`taplab.analysis.lid_layer`).
 
-    It is chosen from the prepared pile (tap 0) when the run kept it (``lid_reselect = false``,
-    and every run recorded before the key) or had no strong tap up to the probe's first, else
-    from the pile before the last strong tap up to it (the probe's own first tap, when the
-    probe is a strong stage). A strong stage whose first tap follows a modulus ramp re-selects
-    from the re-settled pile, which no kept state holds: the state after the tap before stands
-    for it (the shipped protocols ramp only before null stages).
+    The state before that tap names its loaded beads itself (``particles/loaded``). When it
+    was recorded without that column, or when that tap re-selects them (a strong probe), they
+    follow from the decks' rule: the layer is chosen from the prepared pile (tap 0) when the
+    run kept it (``lid_reselect = false``, and every run recorded before the key) or had no
+    strong tap up to the probe's first, else from the pile before the last strong tap up to
+    it (the probe's own first tap, when the probe is a strong stage). A strong stage whose
+    first tap follows a modulus ramp re-selects from the re-settled pile, which no kept state
+    holds: for the rule the state after the tap before stands for it (the shipped protocols
+    ramp only before null stages).
 
     Returns
     -------
     layer, why
         ``None`` and :data:`~taplab.analysis.lid_layer.NO_OVERBURDEN` when the run has no
         overburden; ``None`` and the reason when its parameters do not record it, there is no
-        such stage, or a kept state the answer needs is missing (the state the layer was chosen
-        from, the state before the probe); else the layer and ``""``.
+        such stage, or a kept state the answer needs is missing (the state before the probe;
+        without its column, the state the layer was chosen from); else the layer and ``""``.
     """
     scene = run.params.get("scene")
     beads = scene.get("beads") if isinstance(scene, dict) else None
@@ -202,16 +216,23 @@ def loaded_layer(run: RunData, probe_stage: str | None) -> tuple[LoadedLayer | N
     reselected = bool(cell.get("lid_reselect", False)) and strong.size > 0  # absent: before it
     chosen = int(strong.max()) - 1 if reselected else 0
     kept = set(run.kept_taps())
-    missing = [t for t in (chosen, first - 1) if t not in kept]
-    if missing:
-        return None, f"no kept state after tap {missing[0]} to read the loaded layer from"
+    if first - 1 not in kept:
+        return None, f"no kept state after tap {first - 1} to read the loaded layer from"
     try:
-        ids0, pos0 = sorted_state(run, chosen)
         ids, pos = sorted_state(run, first - 1)
+        # a strong probe's own first tap re-selects: the group dumped before it is the old one
+        own = reselected and int(strong.max()) == first
+        loaded = None if own else loaded_beads(run, first - 1)
+        source = "dumped"
+        if loaded is None:  # recorded before the column, or chosen by the probe: the rule
+            if chosen not in kept:
+                return None, f"no kept state after tap {chosen} to read the loaded layer from"
+            ids0, pos0 = sorted_state(run, chosen)
+            thickness = float(cell.get("lid_layer_diameters", LID_LAYER_DIAMETERS)) * float(d)
+            loaded, source = by_rule(ids0, pos0[:, 2], thickness, ids), "rule"
     except DataError as exc:  # a state linking to a segment file that is gone
         return None, str(exc)
-    thickness = float(cell.get("lid_layer_diameters", LID_LAYER_DIAMETERS)) * float(d)
-    layer = measure(ids0, pos0[:, 2], ids, pos[:, 2], thickness, float(d), reselected, chosen)
+    layer = measure(ids, pos[:, 2], loaded, float(d), reselected, chosen, source)
     if layer is None:
-        return None, f"none of the beads loaded after tap {chosen} is in the state before the probe"
+        return None, f"no bead carries the overburden in the state after tap {first - 1}"
     return layer, ""
