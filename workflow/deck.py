@@ -243,6 +243,8 @@ def render_taps(proto: Protocol, stage_index: int, first_tap: int, last_tap: int
     ctx.update({
         "restart_in": restart_in, "stage_kind": st.kind, "first_tap": first_tap,
         "lid_reselect": scene.cell.lid_reselect and st.kind in overburden.RESELECTING_KINDS,
+        "lid_chosen_by": "the last strong tap (the preparation, before one)"
+        if scene.cell.lid_reselect else "the preparation (lid_reselect = false)",
         "last_tap": last_tap, "amplitude": st.amplitude_m, "cycles": vib.cycles,
         "waveform": vib.waveform, "frequency": vib.frequency_hz, "envelope": vib.envelope,
         "gamma": vib.gamma(st.amplitude_m), "phases": phases,
