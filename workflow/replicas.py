@@ -15,17 +15,16 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import sys
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from taplab.workflow import stagecache, store
 from taplab.workflow.errors import InputError
 from taplab.workflow.layout import PARAMS
+from taplab.workflow.progress import TapBar
 from taplab.workflow.protocol import Prepare, Protocol, TapStage
 
 KEY = "replica"
@@ -134,38 +133,25 @@ def planned_taps(proto: Protocol) -> int:
     return sum(s.taps for s in proto.stages if isinstance(s, TapStage))
 
 
-@dataclass
 class SetProgress:
-    """One display for a whole set: taps done over taps planned, summed over the runs."""
+    """One display for a whole set: taps done over taps planned, summed over the runs, which
+    report from their own threads."""
 
-    total: int
-    enabled: bool = True
-
-    def __post_init__(self) -> None:
+    def __init__(self, total: int, enabled: bool = True):
         self._lock = threading.Lock()
-        self.bar = None
-        if self.enabled:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=self.total, unit="tap", dynamic_ncols=True, file=sys.stderr,
-                            disable=None, smoothing=0.1)
+        self._bar = TapBar(total, enabled)
 
     def add(self, n: int) -> None:
         with self._lock:
-            if self.bar is not None:
-                self.bar.update(n)
+            self._bar.update(n)
 
     def note(self, text: str) -> None:
         """A line above the bar (or on its own without one), unless the display is off."""
         with self._lock:
-            if self.bar is not None:
-                self.bar.write(f"taplab: {text}", file=sys.stderr)
-            elif self.enabled:
-                print(f"taplab: {text}", file=sys.stderr, flush=True)
+            self._bar.write(text)
 
     def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+        self._bar.close()
 
 
 def run_set(runs: Sequence[tuple[Path, Protocol]], run_one: Callable[..., dict[str, Any]],

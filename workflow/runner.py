@@ -20,7 +20,6 @@ import hashlib
 import os
 import re
 import shutil
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,6 +34,7 @@ from taplab.workflow.errors import DataError, InputError
 from taplab.workflow.layout import SUMMARY
 from taplab.workflow.mesh import write_cell
 from taplab.workflow.packing import Window
+from taplab.workflow.progress import TapBar
 from taplab.workflow.protocol import (
     Prepare,
     Protocol,
@@ -84,44 +84,32 @@ def check_restart(path: Path) -> None:
 
 
 class _Progress:
+    """One run's :class:`~taplab.workflow.progress.TapBar`; ``on_tap`` and ``on_note`` also
+    tell a set's display (the run's own is then off, :func:`run`)."""
+
     def __init__(self, total: int, enabled: bool,
                  on_tap: Callable[[int], None] | None = None,
                  on_note: Callable[[str], None] | None = None):
-        self.bar = None
-        self.enabled = enabled
+        self.bar = TapBar(total, enabled)
         self.on_tap = on_tap
         self.on_note = on_note
-        if enabled:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, unit="tap", dynamic_ncols=True, file=sys.stderr,
-                            disable=None, smoothing=0.1)
-            if self.bar.disable:
-                self.bar = None
 
     def stage(self, text: str) -> None:
-        if self.bar is not None:
-            self.bar.set_description(text)
-        elif self.enabled:
-            print(f"taplab: {text}", file=sys.stderr, flush=True)
+        self.bar.describe(text)
 
     def tap(self, n: int = 1) -> None:
-        if self.bar is not None:
-            self.bar.update(n)
+        self.bar.update(n)
         if self.on_tap is not None and n:
             self.on_tap(n)
 
     def note(self, text: str) -> None:
         if self.on_note is not None:
             self.on_note(text)
-        elif self.bar is not None:
-            self.bar.write(f"taplab: {text}", file=sys.stderr)
-        elif self.enabled:
-            print(f"taplab: {text}", file=sys.stderr, flush=True)
+        else:
+            self.bar.write(text)
 
     def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+        self.bar.close()
 
 
 class Runner:
