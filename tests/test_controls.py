@@ -182,9 +182,16 @@ def test_a_dumped_group_is_read_as_it_is_and_a_strong_probe_by_the_rule(tmp_path
         assert layer.unloaded_above == 7 and sorted(layer.above_ids) == list(range(3, 10))
         assert layer.depth_max_d == pytest.approx(4.5)
     # a strong probe re-selects at its own first tap: the group dumped before it is the old
-    # one, so the rule reads the layer from the state before that tap
-    _hand_run(tmp_path / "strong", True, {0: column, 1: column}, loaded={0: group, 1: group})
+    # one; the group that tap loaded is the one dumped after it, seen in the state before
+    top = np.isin(np.arange(1, 11), [8, 9, 10])
+    _hand_run(tmp_path / "strong", True, {0: column, 1: column}, loaded={0: group, 1: top})
     with RunData(tmp_path / "strong") as data:
+        layer, why = loaded_layer(data, "compact")
+    assert why == "" and layer.source == "dumped" and layer.chosen_at == 0
+    assert sorted(layer.ids) == [8, 9, 10] and layer.unloaded_above == 0
+    # without that state's column (recorded before it), the rule on the state before the tap
+    _hand_run(tmp_path / "strong-old", True, {0: column, 1: column})
+    with RunData(tmp_path / "strong-old") as data:
         layer, why = loaded_layer(data, "compact")
     assert why == "" and layer.source == "rule" and layer.chosen_at == 0
     assert sorted(layer.ids) == [7, 8, 9, 10] and layer.unloaded_above == 0

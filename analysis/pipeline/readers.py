@@ -176,15 +176,16 @@ def loaded_beads(run: RunData, tap: int) -> np.ndarray | None:
 def loaded_layer(run: RunData, probe_stage: str | None) -> tuple[LoadedLayer | None, str]:
     """The loaded layer when ``probe_stage``'s first tap starts (:mod:`taplab.analysis.lid_layer`).
 
-    The state before that tap names its loaded beads itself (``particles/loaded``). When it
-    was recorded without that column, or when that tap re-selects them (a strong probe), they
-    follow from the decks' rule: the layer is chosen from the prepared pile (tap 0) when the
-    run kept it (``lid_reselect = false``, and every run recorded before the key) or had no
-    strong tap up to the probe's first, else from the pile before the last strong tap up to
-    it (the probe's own first tap, when the probe is a strong stage). A strong stage whose
-    first tap follows a modulus ramp re-selects from the re-settled pile, which no kept state
-    holds: for the rule the state after the tap before stands for it (the shipped protocols
-    ramp only before null stages).
+    Each kept state names the beads loaded in the tap it ends (``particles/loaded``): the state
+    before the probe, or, when the probe's first tap re-selects them (a strong probe), the state
+    after that tap; they are seen where the state before the probe has them. In states recorded
+    without that column they follow from the decks' rule: the layer is chosen from the prepared
+    pile (tap 0) when the run kept it (``lid_reselect = false``, and every run recorded before
+    the key) or had no strong tap up to the probe's first, else from the pile before the last
+    strong tap up to it (the probe's own first tap, when the probe is a strong stage). A strong
+    stage whose first tap follows a modulus ramp re-selects from the re-settled pile, which no
+    kept state holds: for the rule the state after the tap before stands for it (the shipped
+    protocols ramp only before null stages).
 
     Returns
     -------
@@ -220,11 +221,13 @@ def loaded_layer(run: RunData, probe_stage: str | None) -> tuple[LoadedLayer | N
         return None, f"no kept state after tap {first - 1} to read the loaded layer from"
     try:
         ids, pos = sorted_state(run, first - 1)
-        # a strong probe's own first tap re-selects: the group dumped before it is the old one
+        # a strong probe's own first tap re-selects: the group dumped before it is the old
+        # one, the group that tap loaded is dumped with the state after it
         own = reselected and int(strong.max()) == first
-        loaded = None if own else loaded_beads(run, first - 1)
+        group_at = first if own else first - 1
+        loaded = loaded_beads(run, group_at) if group_at in kept else None
         source = "dumped"
-        if loaded is None:  # recorded before the column, or chosen by the probe: the rule
+        if loaded is None:  # recorded before the column: the rule
             if chosen not in kept:
                 return None, f"no kept state after tap {chosen} to read the loaded layer from"
             ids0, pos0 = sorted_state(run, chosen)
