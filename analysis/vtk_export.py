@@ -3,7 +3,8 @@
 Per kept state ``TTTTTT``::
 
     beads_TTTTTT.vtu      one vertex per bead (meshio); point data: radius [m], id,
-                          velocity [m/s], coordination [1], and any extra per-bead field
+                          velocity [m/s], coordination [1], loaded [1] (1 for a bead
+                          carrying the overburden), and any extra per-bead field
     contacts_TTTTTT.vtp   one line per contact (pyvista/VTK writer): pairs between bead
                           centres, then wall contacts from the bead centre to the contact
                           point; cell data: force_normal_magnitude [N], force_normal [N],
@@ -33,6 +34,7 @@ UNITS: dict[str, str] = {
     "id": "1",
     "velocity": "m/s",
     "coordination": "1",
+    "loaded": "1",
     "displacement": "m",
     "force_normal_magnitude": "N",
     "force_normal": "N",

@@ -83,6 +83,7 @@ def make_synthetic_run(root: Path, shape: tuple[int, int, int] = (6, 4, 8),
             store.put(p, "position", pos, "m")
             store.put(p, "radius", radius, "m")
             store.put(p, "velocity", rng.normal(0, 1e-6 * (k + 1), (n, 3)), "m/s")
+            store.put(p, "loaded", (pos0[:, 2] > height - 3 * RADIUS).astype(np.int8), "1")
             c = g.create_group("pairs")
             depth = (height - 0.5 * (pos[pairs[:, 0], 2] + pos[pairs[:, 1], 2])) / height
             fmag = rng.exponential(1e-7 * (1.0 + 2.0 * depth))
@@ -288,6 +289,7 @@ def test_vtk_export_round_trips_through_meshio_and_pyvista(run_dir: Path,
     with h5py.File(run_dir / "run.h5") as h5:
         g = h5["states/000005"]
         pos, rad = g["particles/position"][()], g["particles/radius"][()]
+        loaded = g["particles/loaded"][()]
         fn = np.linalg.norm(g["pairs/force_normal"][()], axis=1)
         fw = np.linalg.norm(g["walls/force_normal"][()], axis=1)
         slid = g.file["analysis/yields/000005/slid"][()]
@@ -295,6 +297,8 @@ def test_vtk_export_round_trips_through_meshio_and_pyvista(run_dir: Path,
     # Binary float64 in VTK XML: the values come back bit for bit.
     np.testing.assert_array_equal(beads.points, pos)
     np.testing.assert_array_equal(beads.point_data["radius"], rad)
+    np.testing.assert_array_equal(beads.point_data["loaded"], loaded)  # the overburden's beads
+    assert 0 < loaded.sum() < loaded.size
     contacts = pv.read(tmp_path / "contacts_000005.vtp")
     assert contacts.n_cells == len(fn) + len(fw)  # pairs, then wall contacts
     np.testing.assert_array_equal(contacts.cell_data["force_normal_magnitude"],

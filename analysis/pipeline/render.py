@@ -181,6 +181,8 @@ def export_vtk(run: RunView, taps: Sequence[int], outdir: Path) -> list[Path]:
         data: dict[str, np.ndarray] = {"id": ids}
         if run.has(tap, "particles", "velocity"):
             data["velocity"] = run.read(tap, "particles", "velocity")
+        if run.has(tap, "particles", "loaded"):  # the beads carrying the overburden
+            data["loaded"] = run.read(tap, "particles", "loaded")
         id_i, id_j = run.read(tap, "pairs", "id_i"), run.read(tap, "pairs", "id_j")
         ii, jj = pair_index(ids, id_i, id_j)
         ok = (ii >= 0) & (jj >= 0)
