@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from taplab.analysis import dws, fits
 from taplab.workflow.errors import DataError, InputError
 
@@ -251,6 +251,47 @@ def analyse(pairs: Sequence[tuple[int, RestState]], stage: str,
                       messages=messages)
     fit_aging(res)
     return res
+
+
+def power_law_by_decade(tw: ArrayLike, tau: ArrayLike, tau_err: ArrayLike
+                        ) -> list[tuple[int, int, fits.FitResult | None]]:
+    """``tau = A t_w^beta`` fitted within each decade of ``t_w`` apart.
+
+    One power law over every ``t_w`` hides a change of slope: a pack whose ``tau`` grows over
+    the first ten taps and then levels off (seen on the densest reference-window packs) gets
+    one small ``beta`` with a large reduced chi-square. Fitted per decade, the growth and the
+    plateau are told apart.
+
+    Parameters
+    ----------
+    tw, tau, tau_err
+        Waiting times (taps, > 0), the fitted ``tau`` and its standard error.
+
+    Returns
+    -------
+    list of (low, high, FitResult or None)
+        One entry per decade ``[low, high)`` (1-10, 10-100, ...) holding a ``t_w``; ``None``
+        when it holds fewer than :data:`MIN_TW` of them (or they do not constrain the fit).
+    """
+    tw = np.asarray(tw, dtype=float)
+    tau = np.asarray(tau, dtype=float)
+    err = np.asarray(tau_err, dtype=float)
+    keep = tw > 0
+    out: list[tuple[int, int, fits.FitResult | None]] = []
+    if not keep.any():
+        return out
+    for k in range(int(np.floor(np.log10(tw[keep].min()))),
+                   int(np.floor(np.log10(tw[keep].max()))) + 1):
+        low, high = 10**k, 10 ** (k + 1)
+        inside = keep & (tw >= low) & (tw < high)
+        fit = None
+        if np.count_nonzero(inside) >= MIN_TW:
+            try:
+                fit = fits.fit_power_law(tw[inside], tau[inside], err[inside])
+            except InputError:  # too few usable points once the invalid ones are dropped
+                fit = None
+        out.append((low, high, fit))
+    return out
 
 
 def fit_aging(res: AgingResult) -> AgingResult:

@@ -65,6 +65,8 @@ def pack_row(run: Path) -> dict:
         # a value the fit could not measure is None (fit.json's messages say why)
         "alpha": (fit["alpha"].get("value"), fit["alpha"].get("ci95")),
         "beta": (fit["beta"].get("value"), fit["beta"].get("ci95")),
+        # the same within each decade of t_w (absent in fits before it was written)
+        "beta_by_decade": [(b["value"], b["ci95"]) for b in fit.get("beta_by_decade", [])],
         "x": (trap.get("dsigma_over_sigma0"), trap.get("dsigma_over_sigma0_ci95")),
         "model_beta": (trap.get("model_exponents", {}).get("beta"),
                        trap.get("model_exponents", {}).get("beta_ci95")),
@@ -153,6 +155,8 @@ MARKDOWN = (
     ("not at rest: control / gentle taps", lambda name, r: " / ".join(
         str(n) for n in r["not_quiet_null_gentle"])),
     ("β [95 %]", lambda name, r: _ci(r["beta"])),
+    ("β by decade of t_w (1–10, 10–100, ...)", lambda name, r: "; ".join(
+        _ci(b) for b in r["beta_by_decade"]) or "n/a"),
     ("α [95 %]", lambda name, r: _ci(r["alpha"])),
     ("x [95 %]", lambda name, r: _ci(r["x"])),
     ("controls", lambda name, r: r["controls"]),

@@ -357,3 +357,19 @@ def test_analyze_of_a_sweep_tries_every_member_and_fails_at_the_end(tmp_path, ca
     assert main(["analyze", str(tmp_path), "--no-figures"]) == 2
     out = capsys.readouterr().out
     assert out.count("not analysed") == 2 and "taps=5" in out
+
+
+def test_beta_by_decade_tells_growth_from_a_plateau():
+    # tau = 2 t_w^1.2 up to t_w = 9, then flat at its t_w = 10 value; exact values, 5 % errors
+    tw = np.array([1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 12, 15, 20, 30, 50, 70, 100, 150], float)
+    tau = np.where(tw < 10, 2.0 * tw**1.2, 2.0 * 10**1.2)
+    rows = aging.power_law_by_decade(tw, tau, 0.05 * tau)
+    assert [(lo, hi) for lo, hi, _ in rows] == [(1, 10), (10, 100), (100, 1000)]
+    (_, _, first), (_, _, second), (_, _, third) = rows
+    assert first["beta"] == pytest.approx(1.2, abs=1e-9) and first.n == 9
+    assert second["beta"] == pytest.approx(0.0, abs=1e-9) and second.n == 7
+    assert third is None  # two t_w: too few for a power law with one degree of freedom
+    # the one power law over everything is neither
+    whole = fits.fit_power_law(tw, tau, 0.05 * tau)
+    assert 0.2 < whole["beta"] < 1.0 and whole.reduced_chi2 > 10
+    assert aging.power_law_by_decade([], [], []) == []

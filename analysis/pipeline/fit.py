@@ -130,6 +130,13 @@ def aging_block(res: aging.AgingResult) -> dict:
         out["beta"] = {"value": None, "message": "; ".join(res.messages[-1:]) or
                        "power law not fitted"}
     out["tau"] = res.tau_table()
+    # beta within each decade of t_w: growth and a plateau told apart (aging.power_law_by_decade)
+    out["beta_by_decade"] = [
+        {"t_w_range": [low, high], "value": None if f is None or not f.success else f["beta"],
+         "ci95": None if f is None or not f.success else list(f.ci["beta"]),
+         "n": 0 if f is None else f.n}
+        for low, high, f in aging.power_law_by_decade(out["tau"]["t_w"], out["tau"]["tau"],
+                                                      out["tau"]["tau_err"])]
     out["tau"]["unsuccessful"] = {str(tw): r.message for tw, r in sorted(res.per_tw.items())
                                   if not r.success}
     return out
