@@ -10,7 +10,8 @@ fraction F of the gentle taps binned in t_w (the gentle taps before the tap: 0, 
 100-), the same for F(> 1 nm), the slope
 dF/d ln t_w (least squares over the taps with t_w >= 1), the control's F_null, how many
 control null taps and gentle taps the relaxation cap ended with the pile still moving, the packing
-change over the gentle and the reset taps, alpha, beta and x with their 95 % intervals, the
+change over the gentle and the reset taps, alpha, beta (over all t_w, and in ``--markdown``
+also within each decade of t_w) and x with their 95 % intervals, the
 trap model's own beta at that x, the exponent gamma of tau ~ F^-gamma, tau at the first
 and last fitted t_w, and the verdict of fit.json's controls. ``--markdown`` prints one
 table row per pack instead (the columns of docs/results.md). Nothing is run.
