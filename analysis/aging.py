@@ -108,6 +108,9 @@ class AgingResult:
         ``tau = A t_w^beta`` over the successful per-``t_w`` fits with ``t_w > 0``.
     alpha
         Weighted mean of ``alpha`` over those fits (:func:`taplab.analysis.fits.weighted_mean`).
+    X_err
+        Standard error of ``X`` over the probe's beads (``None`` when not kept), for
+        :func:`pool`.
     """
 
     stage: str
@@ -128,6 +131,7 @@ class AgingResult:
     power_law: fits.FitResult | None = None
     alpha: dict | None = None
     messages: list[str] = field(default_factory=list)
+    X_err: NDArray[np.float64] | None = None
 
     def curve(self, tw: int) -> tuple[NDArray, NDArray, NDArray]:
         """``(t, g, g_err)`` at one waiting time, sorted by lag."""
@@ -157,7 +161,8 @@ def correlations(pairs: Sequence[tuple[int, RestState]], optics: dws.Optics,
                  periodic: tuple[bool, bool] = (True, False),
                  displacement_scale: float = 1.0) -> dict[str, NDArray]:
     """``g`` for every pair of states ``(t_w, t_w + t)`` of the probing stage."""
-    rows: dict[str, list] = {k: [] for k in ("tw", "lag", "g", "g_err", "X", "msd", "n")}
+    rows: dict[str, list] = {k: [] for k in ("tw", "lag", "g", "g_err", "X", "msd", "n",
+                                             "X_err")}
     for i, (tw0, s0) in enumerate(pairs):
         r0 = s0.radii
         if not np.all(np.isfinite(r0)):
@@ -176,7 +181,7 @@ def correlations(pairs: Sequence[tuple[int, RestState]], optics: dws.Optics,
             res = dws.msdws(x0[i0], s1.positions[i1], optics, period=period_x, method=method,
                             displacement_scale=displacement_scale)
             for k, v in zip(rows, (tw0, tw1 - tw0, res.g, res.g_err, res.X, res.msd,
-                                   common.size), strict=True):
+                                   common.size, res.X_err), strict=True):
                 rows[k].append(v)
     return {k: np.asarray(v) for k, v in rows.items()}
 
@@ -248,9 +253,85 @@ def analyse(pairs: Sequence[tuple[int, RestState]], stage: str,
                       rows["lag"].astype(np.int64), rows["g"], rows["g_err"], rows["X"],
                       rows["msd"], rows["n"].astype(np.int64), period_x if periodic_x else None,
                       n_states=len(pairs), displacement_scale=displacement_scale,
-                      messages=messages)
+                      messages=messages, X_err=rows["X_err"])
     fit_aging(res)
     return res
+
+
+def pool(results: Sequence[AgingResult]) -> AgingResult:
+    """One probe over independent packs: their displacements pooled at each ``(t_w, t)``.
+
+    The paper's probe averages over a volume far larger than one simulated window. A probe
+    made of several independent windows sees, at each pair of states, the union of their
+    beads: ``X`` is then the bead-weighted mean of the windows' ``X`` (``"gaussian"``: ``X``
+    is a mean over beads; ``"sinc"``: the mean is over ``exp(-X / 3)``), each window's
+    relative displacements taken about its own affine motion, as one window's are. Only the
+    pairs every pack has are pooled; the stretched exponentials and power laws are then
+    fitted as for one pack (:func:`fit_aging`).
+
+    Parameters
+    ----------
+    results
+        The packs' analyses, with the same optics, probe and method.
+
+    Raises
+    ------
+    InputError
+        Fewer than two packs, different optics or methods, or no pair of states in common.
+    """
+    if len(results) < 2:
+        raise InputError("pool.packs", len(results), ">= 2 analysed packs")
+    first = results[0]
+    for r in results[1:]:
+        if r.method != first.method or r.optics != first.optics:
+            raise InputError("pool.method", r.method,
+                             f"the first pack's method and optics ({first.method})")
+    keys = [set(zip(r.tw.tolist(), r.lag.tolist(), strict=True)) for r in results]
+    common = sorted(set.intersection(*keys))
+    if not common:
+        raise InputError("pool.pairs", 0, ">= 1 (t_w, t) pair of states in every pack")
+    tw = np.array([k[0] for k in common], dtype=np.int64)
+    lag = np.array([k[1] for k in common], dtype=np.int64)
+    n = np.zeros(len(common))
+    acc = np.zeros(len(common))  # sum over packs of n * (X, or exp(-X/3) for sinc)
+    var = np.zeros(len(common))  # sum of (n * its standard error)^2
+    msd = np.zeros(len(common))
+    for r in results:
+        where = {k: i for i, k in enumerate(zip(r.tw.tolist(), r.lag.tolist(), strict=True))}
+        idx = np.array([where[k] for k in common])
+        ni = r.n_particles[idx].astype(float)
+        X = r.X[idx]
+        if r.X_err is None:
+            raise InputError("pool.X_err", None, "packs analysed by analyse() (X_err kept)")
+        X_err = r.X_err[idx]
+        if first.method == dws.SINC:
+            m = np.exp(-X / 3.0)
+            acc += ni * m
+            var += (ni * m * X_err / 3.0) ** 2
+        else:
+            acc += ni * X
+            var += (ni * X_err) ** 2
+        msd += ni * r.msd[idx]
+        n += ni
+    if first.method == dws.SINC:
+        m = acc / n
+        X = -3.0 * np.log(m)
+        X_err = 3.0 * np.sqrt(var) / n / m
+    else:
+        X = acc / n
+        X_err = np.sqrt(var) / n
+    g = dws.intensity_correlation(X, first.optics)
+    h = np.maximum(1e-6 * X, 1e-12)
+    lo = np.maximum(X - h, 0.0)
+    slope = (dws.intensity_correlation(X + h, first.optics)
+             - dws.intensity_correlation(lo, first.optics)) / ((X + h) - lo)
+    res = AgingResult(first.stage, first.optics, first.probe, first.method, tw, lag,
+                      np.asarray(g, dtype=float), np.abs(slope) * X_err, X, msd / n,
+                      n.astype(np.int64), first.period_x,
+                      n_states=min(r.n_states for r in results),
+                      displacement_scale=first.displacement_scale,
+                      messages=[f"probe pooled over {len(results)} packs"])
+    return fit_aging(res)
 
 
 def power_law_by_decade(tw: ArrayLike, tau: ArrayLike, tau_err: ArrayLike

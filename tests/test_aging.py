@@ -373,3 +373,26 @@ def test_beta_by_decade_tells_growth_from_a_plateau():
     whole = fits.fit_power_law(tw, tau, 0.05 * tau)
     assert 0.2 < whole["beta"] < 1.0 and whole.reduced_chi2 > 10
     assert aging.power_law_by_decade([], [], []) == []
+
+
+def test_a_probe_pooled_over_packs_sees_the_union_of_their_beads(tmp_path):
+    a = analyse_aging(_aging_member(tmp_path / "a", n_pre=5, c=(8e-9) ** 2, seed=2))
+    b = analyse_aging(_aging_member(tmp_path / "b", n_pre=5, c=(16e-9) ** 2, seed=3))
+    # a pack pooled with itself: the same X and g at every pair, the sampling error / sqrt 2
+    twice = aging.pool([a, a])
+    np.testing.assert_allclose(twice.X, a.X, rtol=1e-12)
+    np.testing.assert_allclose(twice.g, a.g, rtol=1e-12)
+    np.testing.assert_allclose(twice.g_err, a.g_err / np.sqrt(2), rtol=1e-4)
+    assert np.array_equal(twice.n_particles, 2 * a.n_particles)
+    # two packs: X is the bead-weighted mean of theirs (X = k0^2 <dr^2> is a mean over beads)
+    both = aging.pool([a, b])
+    assert np.array_equal(both.tw, a.tw) and np.array_equal(both.lag, a.lag)
+    w = a.n_particles / (a.n_particles + b.n_particles)
+    np.testing.assert_allclose(both.X, w * a.X + (1 - w) * b.X, rtol=1e-12)
+    # the more mobile pack (4x the mean-square displacement) decorrelates first: the pooled
+    # probe's tau lies between the two packs'
+    for tw in (1, 2, 4):
+        lo, hi = b.per_tw[tw]["tau"], a.per_tw[tw]["tau"]
+        assert lo < both.per_tw[tw]["tau"] < hi
+    with pytest.raises(InputError, match=">= 2"):
+        aging.pool([a])
