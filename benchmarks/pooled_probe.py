@@ -1,6 +1,7 @@
 """A probe pooled over independent packs: is the burst-wise aging a small-window effect?
 
     .venv/bin/python benchmarks/pooled_probe.py RUN RUN [RUN ...] [--markdown]
+        [--probe HEIGHT,THICKNESS_D,WALL_MARGIN_D]
 
 On the 238-bead reference window tau(t_w) grows in bursts at t_w^1.2-1.6 and rests on
 plateaus between them (docs/results.md, 2026-12-17 evening). The paper's probe averages over
@@ -11,6 +12,9 @@ alpha, beta over all t_w and within each decade of t_w. It prints each pack's nu
 the pooled probe's. If the bursts belong to the window, the pooled tau(t_w) is smoother than
 each pack's: its beta by decade varies less. Two or three packs are a weak test of that;
 the runs must share their kept-state schedule (the pairs pooled are those all packs have).
+``--probe`` sets the probe slab (``taplab fit``'s ``--probe-height``, ``--probe-thickness``,
+``--wall-margin``; default 1/3, 6 d, 2 d: ~80 of the window's 238 beads): ``0.5,20,0.5``
+probes nearly the whole window, a second test of the same question on each pack alone.
 Nothing is run.
 """
 
@@ -19,7 +23,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from taplab.analysis import aging
+from taplab.analysis import aging, dws
 from taplab.analysis.pipeline.fit import aging_block, analyse_aging
 
 
@@ -42,11 +46,19 @@ def row(name: str, res: aging.AgingResult) -> dict:
 
 def main(argv: list[str]) -> int:
     markdown = "--markdown" in argv
-    runs = [Path(a) for a in argv if a != "--markdown"]
+    args = [a for a in argv if a != "--markdown"]
+    probe = None
+    if "--probe" in args:
+        k = args.index("--probe")
+        height, thickness, margin = (float(v) for v in args[k + 1].split(","))
+        probe = dws.ProbeVolume(relative_height=height, thickness_d=thickness,
+                                wall_margin_d=margin)
+        del args[k:k + 2]
+    runs = [Path(a) for a in args]
     if len(runs) < 2:
         print(__doc__)
         return 2
-    results = [analyse_aging(r) for r in runs]
+    results = [analyse_aging(r, probe=probe) for r in runs]
     rows = [row(str(r), res) for r, res in zip(runs, results, strict=True)]
     rows.append(row(f"pooled ({len(runs)} packs)", aging.pool(results)))
     if markdown:
