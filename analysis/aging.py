@@ -272,7 +272,7 @@ def pool(results: Sequence[AgingResult]) -> AgingResult:
     Parameters
     ----------
     results
-        The packs' analyses, with the same optics, probe and method.
+        The packs' analyses, with the same optics and method (their probes may differ).
 
     Raises
     ------
@@ -320,13 +320,9 @@ def pool(results: Sequence[AgingResult]) -> AgingResult:
     else:
         X = acc / n
         X_err = np.sqrt(var) / n
-    g = dws.intensity_correlation(X, first.optics)
-    h = np.maximum(1e-6 * X, 1e-12)
-    lo = np.maximum(X - h, 0.0)
-    slope = (dws.intensity_correlation(X + h, first.optics)
-             - dws.intensity_correlation(lo, first.optics)) / ((X + h) - lo)
+    g, g_err = dws.correlation_and_error(X, X_err, first.optics)
     res = AgingResult(first.stage, first.optics, first.probe, first.method, tw, lag,
-                      np.asarray(g, dtype=float), np.abs(slope) * X_err, X, msd / n,
+                      np.asarray(g, dtype=float), np.asarray(g_err, dtype=float), X, msd / n,
                       n.astype(np.int64), first.period_x,
                       n_states=min(r.n_states for r in results),
                       displacement_scale=first.displacement_scale,

@@ -416,9 +416,20 @@ def msdws(
     msd = float(np.mean(np.einsum("ij,ij->i", dr, dr)))
     if not np.isfinite(X):
         return SpeckleCorrelation(0.0, float("nan"), X, X_err, msd, len(dr), fit)
-    g = float(intensity_correlation(X, optics))
-    h = max(1e-6 * X, 1e-12)
-    slope = (intensity_correlation(X + h, optics) - intensity_correlation(max(X - h, 0.0),
-                                                                           optics))
-    slope /= (X + h) - max(X - h, 0.0)
-    return SpeckleCorrelation(g, float(abs(slope) * X_err), X, X_err, msd, len(dr), fit)
+    g, g_err = correlation_and_error(X, X_err, optics)
+    return SpeckleCorrelation(float(g), float(g_err), X, X_err, msd, len(dr), fit)
+
+
+def correlation_and_error(X: ArrayLike, X_err: ArrayLike, optics: Optics | None = None
+                          ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``g`` of :func:`intensity_correlation` at ``X``, and its standard error from ``X_err``.
+
+    The error is carried by the delta method through the slope of the slab formula (a
+    central difference of relative step 1e-6, one-sided at ``X = 0``).
+    """
+    X = np.asarray(X, dtype=float)
+    h = np.maximum(1e-6 * X, 1e-12)
+    lo = np.maximum(X - h, 0.0)
+    slope = (intensity_correlation(X + h, optics) - intensity_correlation(lo, optics))
+    slope = slope / ((X + h) - lo)
+    return intensity_correlation(X, optics), np.abs(slope) * np.asarray(X_err, dtype=float)
