@@ -219,6 +219,8 @@ def test_a_replica_set_is_analysed_fitted_and_reported_as_a_set(tmp_path, straig
     p = fit["passing"]
     assert sorted(p["replicas"] + p["failed"] + p["unchecked"]) == [1, 2]
     assert p["replicas"] == [] and p["beta_n"] == 0
+    # nor does one probe pool them
+    assert "fewer than two packs" in fit["pooled_probe"]["message"]
     # every quantity is either averaged or counted as missing, over both packs
     for name in ("phi_s", "alpha", "beta", "x"):
         assert fit[f"{name}_n"] + fit["missing"].get(name, 0) == 2

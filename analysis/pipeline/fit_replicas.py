@@ -19,6 +19,8 @@ does (``SET/replica=K/fit.json``), then writes ``SET/fit.json``::
     passing             the same NAME_mean, _sem, _n over only the replicas whose fit.json
                         ``controls.passed`` is true (taplab.analysis.controls), with their
                         numbers (``replicas``) and those that failed or could not be checked
+    pooled_probe        alpha, beta, beta_by_decade and tau of one speckle probe over the
+                        passing packs' beads together (taplab.analysis.aging.pool)
     figures             SET/figures/replicas_yield_fraction.png, replicas_fit_tau_tw.png,
                         replicas_compaction.png
 
@@ -34,9 +36,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from taplab.analysis import aging
 from taplab.analysis import replica_stats as rs
 from taplab.analysis.figures import replicas as figs
-from taplab.analysis.pipeline.fit import FIT_JSON, FitOptions, describe, fit_run, fmt
+from taplab.analysis.pipeline.fit import (
+    FIT_JSON,
+    FitOptions,
+    aging_block,
+    analyse_aging,
+    describe,
+    fit_run,
+    fmt,
+)
 from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, tau_at
 from taplab.analysis.pipeline.replica_data import (
     SCALARS,
@@ -113,6 +124,8 @@ def fit_replica_set(root: str | Path, options: FitOptions | None = None,
         fits.append(fit)
         rows.append(member_row(run, fit, k, d.name, seeds.get(k), message))
     out = aggregate(rows, runs, fits)
+    passed = [d for d, r in zip(dirs, rows, strict=True) if r.get("controls_passed") is True]
+    out["pooled_probe"] = pooled_probe(passed, opts)
     if not out["F_n"] and not any(f is not None for f in fits):
         raise InputError("RUN", str(root), "a replica set whose replicas were analysed "
                          "(taplab analyze SET) or can be fitted; none could: "
@@ -125,6 +138,29 @@ def fit_replica_set(root: str | Path, options: FitOptions | None = None,
         str(p.relative_to(root)) for p in figures(root / "figures", runs, fits, out)]
     store.write_json_atomic(root / FIT_JSON, out)
     return store.jsonable(out)
+
+
+def pooled_probe(dirs: list[Path], opts: FitOptions) -> dict[str, Any]:
+    """One speckle probe over the given packs (:func:`taplab.analysis.aging.pool`), fitted.
+
+    The set's ``pooled_probe``: the packs that passed every control seen as one probe of
+    their beads together, which a single small window's probe is not (its tau(t_w) grows in
+    bursts; docs/results.md, 2026-12-17 evening). ``alpha``, ``beta``, ``beta_by_decade``
+    and ``tau`` as for one run, with the packs pooled (``replicas``) and the probe's beads
+    (``n_particles``); with fewer than two such packs, only a ``message``.
+    """
+    names = [d.name for d in dirs]
+    if len(dirs) < 2:
+        return {"replicas": names, "message": "fewer than two packs pass every control: "
+                "nothing pooled"}
+    try:
+        results = [analyse_aging(d, opts.optics(), opts.probe(), opts.stage, opts.period_x,
+                                 opts.method, opts.periodic_y, opts.scale()) for d in dirs]
+        pooled = aging.pool(results)
+    except TaplabError as exc:  # a pack's states unreadable, or no pair of states in common
+        return {"replicas": names, "message": f"not pooled: {exc}"}
+    return {"replicas": names, "n_particles": int(pooled.n_particles.max()),
+            **aging_block(pooled)}
 
 
 def aggregate(rows: list[dict[str, Any]], runs: list[ReplicaRun],
@@ -214,6 +250,12 @@ def describe_replica_set(out: dict[str, Any]) -> list[str]:
                      + ", ".join(f"{name} = {pm(p, name)}" for name in ("beta", "alpha", "x"))
                      if p["replicas"] else "  no pack passed every control (see each "
                      "replica's fit.json 'controls')")
+    pool = out.get("pooled_probe") or {}
+    if "beta" in pool:
+        beta = pool["beta"].get("value")
+        lines.append(f"  one probe over the passing packs ({', '.join(pool['replicas'])}; "
+                     f"{pool['n_particles']} beads): beta = {fmt(beta)}, by decade "
+                     + "; ".join(fmt(b["value"]) for b in pool["beta_by_decade"]))
     if out["not_fitted"]:
         lines.append("  not fitted: " + ", ".join(f"replica={m['replica']}"
                                                   for m in out["not_fitted"]))
