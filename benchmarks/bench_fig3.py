@@ -31,6 +31,7 @@ from pathlib import Path
 
 from taplab.analysis.pipeline.analyze import AnalyzeOptions, analyze_sweep
 from taplab.analysis.pipeline.fit_sweep import describe_sweep, fit_sweep
+from taplab.analysis.pipeline.report_numbers import interval
 from taplab.workflow.errors import TaplabError
 from taplab.workflow.runner import RunOptions, run_file
 
@@ -38,12 +39,6 @@ sys.path.insert(0, str(Path(__file__).parent))
 from table_aging import phi_start
 
 OUT = Path(__file__).resolve().parent / "out"
-
-
-def _ci(v, ci) -> str:
-    if v is None:
-        return "n/a"
-    return f"{v:.3f} [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else f"{v:.3f}"
 
 
 def _member_row(member: dict, out: Path) -> dict:
@@ -105,11 +100,11 @@ def main(argv=None) -> int:
                  for k in ("phi_surface_start", "phi_com_start")),
                f"{r['dphi_com_gentle']:+.1e}" if r["dphi_com_gentle"] is not None else "n/a",
                *(f"{tau[k]:.0f}" if tau[k] else "n/a" for k in ("10", "100")),
-               _ci(r["beta"], r["beta_ci95"]),
-               _ci(r["alpha"], r["alpha_ci95"]),
+               interval(r["beta"], r["beta_ci95"]),
+               interval(r["alpha"], r["alpha_ci95"]),
                f"{r['n_tau_beyond_longest_lag']}/{r['n_tau']}",
                f"{r['F_first']:.2f}->{r['F_last']:.2f}" if r["F_first"] else "n/a",
-               _ci(r["dsigma_over_sigma0"], r["dsigma_over_sigma0_ci95"]),
+               interval(r["dsigma_over_sigma0"], r["dsigma_over_sigma0_ci95"]),
                f"{r['particle_steps']:.2e}", f"{r['wall_time_s']:.0f}"]
         print(" | ".join(fmt))
     OUT.mkdir(parents=True, exist_ok=True)

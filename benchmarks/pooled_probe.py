@@ -25,13 +25,11 @@ from pathlib import Path
 
 from taplab.analysis import aging, dws
 from taplab.analysis.pipeline.fit import aging_block, analyse_aging
+from taplab.analysis.pipeline.report_numbers import interval
 
 
 def _ci(block: dict) -> str:
-    value, ci = block.get("value"), block.get("ci95")
-    if value is None:
-        return "n/a"
-    return f"{value:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else f"{value:.2f}"
+    return interval(block.get("value"), block.get("ci95"))
 
 
 def row(name: str, res: aging.AgingResult) -> dict:

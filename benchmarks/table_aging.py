@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from taplab.analysis.pipeline.report_numbers import interval
 from taplab.workflow.rundata import RunData
 
 BINS = ((0, 0), (1, 9), (10, 99), (100, None))
@@ -139,10 +140,7 @@ def _num(v, digits: int = 3, signed: bool = False) -> str:
 
 
 def _ci(pair) -> str:
-    value, ci = pair
-    if value is None:
-        return "n/a"
-    return f"{value:.2f} [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else f"{value:.2f}"
+    return interval(*pair)
 
 
 #: The columns of ``--markdown``: header, and the cell of a row.

@@ -399,16 +399,17 @@ def test_a_probe_pooled_over_packs_sees_the_union_of_their_beads(tmp_path):
 
 
 def test_a_replica_sets_pooled_probe_is_the_pool_of_its_passing_packs(tmp_path):
-    from taplab.analysis.pipeline.fit import FitOptions, aging_block
+    from taplab.analysis.pipeline.fit import aging_block
     from taplab.analysis.pipeline.fit_replicas import pooled_probe
 
     dirs = [_aging_member(tmp_path / f"replica={k}", n_pre=5, c=(8e-9 * k) ** 2, seed=k)
             for k in (1, 2)]
-    block = pooled_probe(dirs, FitOptions())
-    want = aging_block(aging.pool([analyse_aging(d) for d in dirs]))
+    results = [analyse_aging(d) for d in dirs]
+    block = pooled_probe([d.name for d in dirs], results)
+    want = aging_block(aging.pool(results))
     assert block["replicas"] == ["replica=1", "replica=2"]
     assert block["beta"]["value"] == pytest.approx(want["beta"]["value"], rel=1e-12)
     assert block["beta_by_decade"] == want["beta_by_decade"]
     assert block["n_particles"] > max(analyse_aging(d).n_particles.max() for d in dirs)
-    one = pooled_probe(dirs[:1], FitOptions())
+    one = pooled_probe(["replica=1"], results[:1])
     assert "beta" not in one and "fewer than two" in one["message"]

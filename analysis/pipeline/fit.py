@@ -178,6 +178,16 @@ def fit_run(root: str | Path, options: FitOptions | None = None) -> dict[str, An
     InputError
         Without ``run.h5``, or with too few kept states in the probing stage.
     """
+    return fit_and_analyse(root, options)[0]
+
+
+def fit_and_analyse(root: str | Path, options: FitOptions | None = None
+                    ) -> tuple[dict[str, Any], aging.AgingResult]:
+    """:func:`fit_run`, also returning the aging analysis it fitted.
+
+    A replica set pools its packs' analyses into one probe (:func:`aging.pool`); handing
+    them on spares analysing every pack a second time.
+    """
     opts = options or FitOptions()
     run = RunData(root)
     if not run.has_h5:
@@ -235,7 +245,7 @@ def fit_run(root: str | Path, options: FitOptions | None = None) -> dict[str, An
         out["figures"] = [str(p.relative_to(run.root)) for p in figures]
         store.write_json_atomic(run.root / FIT_JSON, out)
         _write_h5(run, res)
-    return store.jsonable(out)
+    return store.jsonable(out), res
 
 
 def describe(out: dict) -> list[str]:

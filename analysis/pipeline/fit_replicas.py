@@ -43,9 +43,8 @@ from taplab.analysis.pipeline.fit import (
     FIT_JSON,
     FitOptions,
     aging_block,
-    analyse_aging,
     describe,
-    fit_run,
+    fit_and_analyse,
     fmt,
 )
 from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, tau_at
@@ -105,6 +104,7 @@ def fit_replica_set(root: str | Path, options: FitOptions | None = None,
     one = dataclasses.replace(opts, compare=())
     runs: list[ReplicaRun] = []
     rows, fits, not_fitted = [], [], []
+    analyses: dict[Path, aging.AgingResult] = {}
     for d in dirs:
         k = replicas.replica_of(d) or 0
         say(f"== {d}")
@@ -112,7 +112,7 @@ def fit_replica_set(root: str | Path, options: FitOptions | None = None,
         try:
             run = read_run(d, opts.stage)
             runs.append(run)
-            fit = fit_run(d, one)
+            fit, analyses[d] = fit_and_analyse(d, one)
         except TaplabError as exc:
             # one replica too short (or not run yet) must not hide the others' results
             message = str(exc)
@@ -125,7 +125,7 @@ def fit_replica_set(root: str | Path, options: FitOptions | None = None,
         rows.append(member_row(run, fit, k, d.name, seeds.get(k), message))
     out = aggregate(rows, runs, fits)
     passed = [d for d, r in zip(dirs, rows, strict=True) if r.get("controls_passed") is True]
-    out["pooled_probe"] = pooled_probe(passed, opts)
+    out["pooled_probe"] = pooled_probe([d.name for d in passed], [analyses[d] for d in passed])
     if not out["F_n"] and not any(f is not None for f in fits):
         raise InputError("RUN", str(root), "a replica set whose replicas were analysed "
                          "(taplab analyze SET) or can be fitted; none could: "
@@ -140,24 +140,21 @@ def fit_replica_set(root: str | Path, options: FitOptions | None = None,
     return store.jsonable(out)
 
 
-def pooled_probe(dirs: list[Path], opts: FitOptions) -> dict[str, Any]:
-    """One speckle probe over the given packs (:func:`taplab.analysis.aging.pool`), fitted.
+def pooled_probe(names: list[str], results: list[aging.AgingResult]) -> dict[str, Any]:
+    """One speckle probe over the given packs' analyses (:func:`taplab.analysis.aging.pool`).
 
     The set's ``pooled_probe``: the packs that passed every control seen as one probe of
     their beads together, which a single small window's probe is not (its tau(t_w) grows in
     bursts; docs/results.md, 2026-12-17 evening). ``alpha``, ``beta``, ``beta_by_decade``
-    and ``tau`` as for one run, with the packs pooled (``replicas``) and the probe's beads
-    (``n_particles``); with fewer than two such packs, only a ``message``.
+    and ``tau`` as for one run, with the packs pooled (``replicas``, from ``names``) and the
+    probe's beads (``n_particles``); with fewer than two packs, only a ``message``.
     """
-    names = [d.name for d in dirs]
-    if len(dirs) < 2:
+    if len(results) < 2:
         return {"replicas": names, "message": "fewer than two packs pass every control: "
                 "nothing pooled"}
     try:
-        results = [analyse_aging(d, opts.optics(), opts.probe(), opts.stage, opts.period_x,
-                                 opts.method, opts.periodic_y, opts.scale()) for d in dirs]
         pooled = aging.pool(results)
-    except TaplabError as exc:  # a pack's states unreadable, or no pair of states in common
+    except TaplabError as exc:  # no pair of states in common
         return {"replicas": names, "message": f"not pooled: {exc}"}
     return {"replicas": names, "n_particles": int(pooled.n_particles.max()),
             **aging_block(pooled)}
