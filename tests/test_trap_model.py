@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import warnings
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -119,13 +120,59 @@ def test_error_falls_with_nodes():
     assert errs[2] < 1e-7  # the default (8 nodes, panel 2) meets the 1e-6 target
 
 
-def test_mass_defect_near_the_transition_is_reported():
-    # Just below x = 1 the deep traps form a near-degenerate cluster of rates near 0 whose
-    # round-off drifts the mass by ~3e-17 per unit time (measured 2.8e-8 at t = 1e9 for
-    # x = 0.9): the solver must say so rather than return it silently.
-    with pytest.warns(AccuracyWarning, match="total probability"):
-        sol = TrapModel(0.9).solve([1, 1e9])
-    assert sol.estimates["mass_defect"] > 1e-9
+def test_mass_is_conserved_near_the_transition():
+    # Just below x = 1 the deep traps form a cluster of rates of ~1e-17..1e-16. A dense
+    # eigensolver's absolute error of ~1e-16 drifted the mass by 3e-17 per unit time there
+    # (2.8e-8 at t = 1e9 for x = 0.9, 9e-8 at x = 1 on another processor); each rate solved
+    # from its nearest pole leaves round-off alone (3.3e-16 the worst measured over
+    # x = 1e-3..100): 1e-14, with no warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", AccuracyWarning)
+        for x in (0.8, 0.9, 0.99, 1.0):
+            sol = TrapModel(x).solve([1, 1e9])
+            assert sol.estimates["mass_defect"] < 1e-14, x
+
+
+def _secular(lam: Fraction, omega, p, p0) -> Fraction:
+    """G(lam) = sum p/(omega + lam) + p0/lam, exactly."""
+    return sum(Fraction(pi) / (Fraction(oi) + lam) for oi, pi in zip(omega, p, strict=True)) + (
+        Fraction(p0) / lam if p0 else 0)
+
+
+@pytest.mark.parametrize("p0", [0.0, 1e-3])
+def test_every_rate_is_bracketed_to_a_relative_1e_13_in_exact_arithmetic(p0):
+    # rates from 1e-18 to 1: each nonzero rate lam of the spectrum must have the secular
+    # function G change sign between lam (1 - 1e-13) and lam (1 + 1e-13), evaluated in
+    # rational arithmetic: the rate is right to that relative precision, the slowest too
+    rng = np.random.default_rng(7)
+    omega = np.sort(10.0 ** rng.uniform(-18, 0, 12))
+    p = rng.uniform(0.1, 1.0, 12)
+    p *= (1.0 - p0) / p.sum()
+    spec = trap_spectral.spectrum(omega, p, conserved=p0 == 0, frozen=p0)
+    rates = spec.lam[spec.lam < 0]
+    assert rates.size == (12 if p0 else 11) and (p0 or spec.lam[-1] == 0.0)
+    for lam in rates:
+        lo = _secular(Fraction(lam) * (1 - Fraction(1, 10**13)), omega, p, p0)
+        hi = _secular(Fraction(lam) * (1 + Fraction(1, 10**13)), omega, p, p0)
+        assert (lo > 0) != (hi > 0), lam
+    # the weights are those of the eigenvectors: they sum to |s|^2 = sum p omega
+    assert spec.w.sum() == pytest.approx(float(np.sum(p * omega)), rel=1e-13)
+
+
+def test_spectrum_agrees_with_a_dense_eigensolver_where_that_one_is_accurate():
+    # rates of order one (absolute errors of 1e-16 are then relative ones), a repeated node
+    # and a node without weight: the same modes as LAPACK to 1e-12
+    from scipy import linalg
+
+    rng = np.random.default_rng(3)
+    omega = np.concatenate([rng.uniform(0.05, 1.0, 20), [0.5, 0.5, 0.7]])
+    p = np.concatenate([rng.uniform(0.0, 1.0, 20), [0.2, 0.1, 0.0]])
+    p /= 1.1 * p.sum()
+    s = np.sqrt(p * omega)
+    lam, q = linalg.eigh(np.diag(-omega) + np.outer(s, s))
+    spec = trap_spectral.spectrum(omega, p, frozen=1.0 - p.sum())
+    np.testing.assert_allclose(spec.lam, lam, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(spec.w, (q.T @ s) ** 2, rtol=0, atol=1e-12)
 
 
 def test_coarse_quadrature_warns_but_stays_sane():

@@ -93,11 +93,13 @@ solve is done at two resolutions; the finer one is returned, their difference is
 ``error_estimate`` (and :attr:`TrapSolution.estimates` for the other quantities) and an
 :class:`AccuracyWarning` is raised when it exceeds ``rtol``.
 
-Limits of the arithmetic: LAPACK gives the rates to an absolute ~1e-16 (MRRR keeps the slow
-ones much better than divide and conquer). The mass defect stays below ~2e-13 up to
-``t = 1e9`` except just below the transition (``0.7 < x < 1``), where the deep traps form a
-near-degenerate cluster of rates near 0 and the mass drifts by ~3e-17 per unit time (5e-10 to
-3e-8 at ``t = 1e9``); every solve checks the mass at its last time and warns above 1e-9.
+Limits of the arithmetic: each rate is a root of the secular equation, bisected from its
+nearest pole to a relative error of a few ulps (:func:`taplab.analysis.trap.spectral.spectrum`),
+so the slowest rates (~1e-17 just below the transition) are as exact as the fast ones: the
+mass defect stays at round-off, <= 3.3e-16 up to ``t = 1e9`` for ``x = 1e-3..100`` (a dense
+eigensolver's absolute error of ~1e-16 had drifted it to 3e-8 to 9e-8 there, by a size that
+depended on the LAPACK build and the processor). Every solve still checks the mass at its
+last time and warns above 1e-9.
 For a general initial state the renewed density ``G`` is summed by
 partial fractions over the poles :math:`\lambda_i` and :math:`-\omega_{0,j}`, which can lose
 digits when two poles nearly coincide; it is clipped at zero (``F`` itself keeps the positive
@@ -315,7 +317,8 @@ class TrapModel:
         key = (max(0, math.ceil(math.log10(max(horizon, 1.0)) - 1e-9)), level)
         if key not in self._cache:
             meas = self._build(10.0 ** key[0], level)
-            spec = spectral.spectrum(meas.omega_p, meas.p, conserved=meas.p_frozen < 1e-15)
+            spec = spectral.spectrum(meas.omega_p, meas.p, conserved=meas.p_frozen < 1e-15,
+                                     frozen=meas.p_frozen)
             self._cache[key] = State(meas, spec, initial_response(meas, spec))
         return self._cache[key]
 

@@ -84,30 +84,108 @@ class Spectrum:
     w: np.ndarray
 
 
-def spectrum(omega: np.ndarray, p: np.ndarray, conserved: bool = False) -> Spectrum:
-    """Eigen-decompose :math:`-\\mathrm{diag}(\\omega) + s s^T`, :math:`s = \\sqrt{p\\,\\omega}`.
+def spectrum(omega: np.ndarray, p: np.ndarray, conserved: bool = False,
+             frozen: float | None = None) -> Spectrum:
+    """The modes of :math:`-\\mathrm{diag}(\\omega) + s s^T`, :math:`s = \\sqrt{p\\,\\omega}`.
 
     This is :math:`D^{-1} A D` with :math:`A = -\\mathrm{diag}(\\omega) + p\\,\\omega^T` and
-    :math:`D = \\mathrm{diag}(\\sqrt{p/\\omega})`, so it shares the spectrum of ``A`` and is
-    symmetric: one LAPACK call gives real modes and positive weights. ``conserved`` says that
-    ``sum(p) = 1`` (no frozen reservoir), so that ``A`` has the exact eigenvalue 0 of mass
-    conservation: it is then set to 0, because an absolute round-off of 1e-16 on it would
-    show as a mass defect of 1e-16 t at large t.
-    """
-    from scipy import linalg
+    :math:`D = \\mathrm{diag}(\\sqrt{p/\\omega})`, so it shares the spectrum of ``A``. A diagonal
+    plus a rank-one term, its rates solve :math:`\\sum_i p_i\\omega_i/(\\omega_i+\\lambda) = 1`.
+    With :math:`\\sum_i p_i = 1 - p_0` (``p_0`` the frozen reservoir) that is
+    :math:`\\lambda\\,G(\\lambda) = 0`, :math:`G = \\sum_i p_i/(\\omega_i+\\lambda)
+    + p_0/\\lambda`: the 0 of mass conservation when ``p_0 = 0``, and one root of ``G``
+    between each two consecutive poles (the reservoir is a pole at 0). Written so, no sum of
+    order one cancels against the 1: ``G``'s terms are each accurate, and each root is
+    bisected from its nearest pole (:func:`_secular_roots`) to a *relative* error of a few
+    ulps. A dense eigensolver's error is absolute, ~1e-16 max(omega): on the deepest traps
+    (omega ~ 1e-17 at dsigma/sigma0 = 1) that is the whole rate; it showed as a mass defect of
+    1e-7 at t = 1e9, its size set by the LAPACK build and the processor. A mode's weight is
+    :math:`(q^T s)^2 = 1 / \\sum_i p_i\\omega_i / (\\omega_i + \\lambda)^2`.
 
+    Parameters
+    ----------
+    omega, p
+        Yield probabilities (rates) of the nodes and their injection weights.
+    conserved
+        ``sum(p) = 1``: no frozen reservoir, the top rate is exactly 0.
+    frozen
+        The frozen reservoir ``p_0`` when not ``conserved`` (default ``1 - sum(p)``).
+    """
     omega = np.asarray(omega, float)
-    s = np.sqrt(np.asarray(p, float) * omega)
-    mat = np.diag(-omega) + np.outer(s, s)
-    # MRRR (evr) keeps the slowest rates far more accurate than divide and conquer (evd):
-    # the mass defect at t = 1e9 drops from ~1e-10 to ~1e-13 for x < 1
-    lam, q = linalg.eigh(mat, driver="evr", check_finite=False)
-    w = (q.T @ s) ** 2
-    # the exact rates lie in [-max omega, 0]; round-off must not create growth or overshoot
+    p = np.asarray(p, float)
+    p0 = 0.0 if conserved else max(1.0 - float(p.sum()) if frozen is None else frozen, 0.0)
+    lam_parts, w_parts = [], []
+    # deflation: a node without weight, or at omega = 0, is a mode -omega of weight zero (its
+    # eigenvector is orthogonal to s); a node at omega = 0 adds its weight to the reservoir
+    live = (p > 0) & (omega > 0)
+    if not conserved:
+        p0 += float(p[(p > 0) & (omega <= 0)].sum())
+    lam_parts.append(-omega[~live])
+    poles, first, inverse = np.unique(omega[live], return_index=True, return_inverse=True)
+    weight = np.bincount(inverse, weights=p[live], minlength=poles.size)
+    # a second node at the same omega: one pole of the summed weight, and a mode of weight 0
+    repeated = np.setdiff1d(np.arange(np.count_nonzero(live)), first)
+    lam_parts.append(-omega[live][repeated])
+    w_parts.append(np.zeros(np.count_nonzero(~live) + repeated.size))
+    if poles.size:
+        lam, w = _secular_roots(poles, weight, p0)
+        lam_parts.append(lam)
+        w_parts.append(w)
+    lam = np.concatenate(lam_parts)
+    w = np.concatenate(w_parts)
+    # the exact rates lie in [-max omega, 0]
     lam = np.clip(lam, -float(omega.max(initial=1.0)), 0.0)
-    if conserved and lam.size:
-        lam[-1] = 0.0
-    return Spectrum(lam=lam, w=w)
+    order = np.argsort(lam, kind="stable")
+    return Spectrum(lam=lam[order], w=w[order])
+
+
+#: Bisection steps at most: a bracket of width g shrinks to g 2**-200, far below an ulp of any
+#: root not within 1e-60 g of its pole (such a mode has a weight ~(1e-60 g)^2 / s^2: none)
+_BISECTIONS = 200
+
+
+def _secular_roots(poles: np.ndarray, p: np.ndarray, p0: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Roots and weights of :math:`G(\\lambda) = \\sum_i p_i/(\\omega_i+\\lambda) + p_0/\\lambda`.
+
+    ``poles`` (the ``omega_i``) ascending, distinct and positive, ``p > 0``, ``p0 >= 0``. With
+    ``p0 > 0`` the reservoir is one more pole, at 0; with ``p0 = 0`` the rate 0 is a root of
+    the secular equation itself. Root ``k`` lies between two consecutive poles and is written
+    ``lambda = -omega_j + mu`` from the pole ``j`` it is nearer to, and every
+    ``omega_i + lambda`` as ``(omega_i - omega_j) + mu``, so that no difference of nearly equal
+    numbers loses its digits. ``G`` decreases between poles: bisection on ``mu``, all roots at
+    once, until every bracket is two adjacent floats.
+    """
+    if p0 > 0:
+        poles = np.concatenate([[0.0], poles])
+        p = np.concatenate([[p0], p])
+    z = p * poles  # s_i^2; the reservoir's is 0
+    n = poles.size
+    gap = np.diff(poles)
+    k = np.arange(n - 1)
+    shift_k = poles[None, :] - poles[k, None]
+    # G at the middle of each interval, measured from its right pole -omega_k
+    right = (p[None, :] / (shift_k - 0.5 * gap[:, None])).sum(axis=1) > 0.0
+    origin = np.where(right, k, k + 1)
+    lo = np.where(right, -0.5 * gap, 0.0)
+    hi = np.where(right, 0.0, 0.5 * gap)
+    shift = poles[None, :] - poles[origin, None]
+    for _ in range(_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        if np.all((mid == lo) | (mid == hi)):  # every bracket down to adjacent floats
+            break
+        with np.errstate(divide="ignore"):
+            up = (p[None, :] / (shift + mid[:, None])).sum(axis=1) > 0.0
+        lo = np.where(up, mid, lo)
+        hi = np.where(up, hi, mid)
+    mu = 0.5 * (lo + hi)
+    with np.errstate(divide="ignore", over="ignore"):
+        w = 1.0 / (z[None, :] / (shift + mu[:, None]) ** 2).sum(axis=1)
+    lam = -poles[origin] + mu
+    if p0 == 0:  # the conserved mass: rate 0, weight 1 / sum p / omega
+        lam = np.concatenate([lam, [0.0]])
+        w = np.concatenate([w, [1.0 / (p / poles).sum()]])
+    return lam, np.where(np.isfinite(w), w, 0.0)
 
 
 def yield_from_injection(spec: Spectrum, t: np.ndarray, clock: str) -> np.ndarray:
