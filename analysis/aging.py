@@ -371,6 +371,44 @@ def power_law_by_decade(tw: ArrayLike, tau: ArrayLike, tau_err: ArrayLike
     return out
 
 
+def power_law_within_lags(tw: ArrayLike, tau: ArrayLike, tau_err: ArrayLike,
+                          max_lag: ArrayLike) -> tuple[fits.FitResult | None, list[int]]:
+    """``tau = A t_w^beta`` over the ``t_w`` whose ``tau`` lies within their longest lag.
+
+    A per-``t_w`` fit is kept up to ``tau`` = :data:`taplab.analysis.fits.MAX_EXTRAPOLATION`
+    times the longest lag; between one and that many lags the decay to ``1/e`` is the
+    stretched exponential's extrapolation, not a measured decay. Such ``tau`` come late in a
+    run, at the longest ``t_w``, and carry the power law's end: this fit without them says
+    whether ``beta`` rests on them.
+
+    Parameters
+    ----------
+    tw, tau, tau_err
+        Waiting times (taps), the fitted ``tau`` and its standard error.
+    max_lag
+        The longest lag measured at each ``t_w`` (taps).
+
+    Returns
+    -------
+    fit, left_out
+        The power law over the ``t_w > 0`` with ``tau <= max_lag`` (``None`` with fewer than
+        :data:`MIN_TW` of them), and the ``t_w`` left out for a ``tau`` beyond their lags.
+    """
+    tw = np.asarray(tw, dtype=float)
+    tau = np.asarray(tau, dtype=float)
+    err = np.asarray(tau_err, dtype=float)
+    lag = np.asarray(max_lag, dtype=float)
+    beyond = tau > lag
+    left_out = [int(t) for t in tw[beyond]]
+    keep = (tw > 0) & ~beyond
+    if np.count_nonzero(keep) < MIN_TW:
+        return None, left_out
+    try:
+        return fits.fit_power_law(tw[keep], tau[keep], err[keep]), left_out
+    except InputError:  # too few usable points once the invalid ones are dropped
+        return None, left_out
+
+
 def fit_aging(res: AgingResult) -> AgingResult:
     """Fill ``per_tw``, ``alpha`` and ``power_law`` of ``res`` from its ``g`` table."""
     for tw in np.unique(res.tw):

@@ -31,7 +31,7 @@ from pathlib import Path
 
 from taplab.analysis.pipeline.analyze import AnalyzeOptions, analyze_sweep
 from taplab.analysis.pipeline.fit_sweep import describe_sweep, fit_sweep
-from taplab.analysis.pipeline.report_numbers import interval
+from taplab.analysis.pipeline.numtext import interval
 from taplab.workflow.errors import TaplabError
 from taplab.workflow.runner import RunOptions, run_file
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from taplab.analysis import aging, dws
 from taplab.analysis.pipeline.fit import aging_block, analyse_aging
-from taplab.analysis.pipeline.report_numbers import interval
+from taplab.analysis.pipeline.numtext import interval
 
 
 def _ci(block: dict) -> str:
@@ -39,7 +39,9 @@ def row(name: str, res: aging.AgingResult) -> dict:
     return {"name": name, "beads": int(res.n_particles.max()), "n_tw": len(tau),
             "tau": (min(tau), max(tau)) if tau else (None, None),
             "alpha": _ci(out["alpha"]), "beta": _ci(out["beta"]),
-            "by_decade": "; ".join(_ci(b) for b in out["beta_by_decade"]) or "n/a"}
+            "by_decade": "; ".join(_ci(b) for b in out["beta_by_decade"]) or "n/a",
+            "within_lags": f"{_ci(out['beta_within_lags'])} "
+                           f"({len(out['beta_within_lags']['t_w_left_out'])} left out)"}
 
 
 def main(argv: list[str]) -> int:
@@ -61,17 +63,18 @@ def main(argv: list[str]) -> int:
     rows.append(row(f"pooled ({len(runs)} packs)", aging.pool(results)))
     if markdown:
         print("| probe | beads | t_w fitted | τ: min, max [taps] | α [95 %] | β [95 %] | "
-              "β by decade of t_w (1–10, 10–100, ...) |")
-        print("|---|---|---|---|---|---|---|")
+              "β by decade of t_w (1–10, 10–100, ...) | β, τ within lags |")
+        print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         lo, hi = r["tau"]
         span = "n/a" if lo is None else f"{lo:.1f}, {hi:.1f}"
         if markdown:
             print(f"| {r['name']} | {r['beads']} | {r['n_tw']} | {span} | {r['alpha']} | "
-                  f"{r['beta']} | {r['by_decade']} |")
+                  f"{r['beta']} | {r['by_decade']} | {r['within_lags']} |")
         else:
             print(f"{r['name']}: {r['beads']} probe beads, tau {span} taps over {r['n_tw']} "
-                  f"t_w, alpha {r['alpha']}, beta {r['beta']}, by decade {r['by_decade']}")
+                  f"t_w, alpha {r['alpha']}, beta {r['beta']}, by decade {r['by_decade']}, "
+                  f"within lags {r['within_lags']}")
     return 0
 
 

@@ -11,7 +11,8 @@ fraction F of the gentle taps binned in t_w (the gentle taps before the tap: 0, 
 dF/d ln t_w (least squares over the taps with t_w >= 1), the control's F_null, how many
 control null taps and gentle taps the relaxation cap ended with the pile still moving, the packing
 change over the gentle and the reset taps, alpha, beta (over all t_w, and in ``--markdown``
-also within each decade of t_w) and x with their 95 % intervals, the
+also within each decade of t_w, and without the tau beyond their t_w's longest lag)
+and x with their 95 % intervals, the
 trap model's own beta at that x, the exponent gamma of tau ~ F^-gamma, tau at the first
 and last fitted t_w, and the verdict of fit.json's controls. ``--markdown`` prints one
 table row per pack instead (the columns of docs/results.md). Nothing is run.
@@ -25,7 +26,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from taplab.analysis.pipeline.report_numbers import interval
+from taplab.analysis.pipeline.numtext import interval
 from taplab.workflow.rundata import RunData
 
 BINS = ((0, 0), (1, 9), (10, 99), (100, None))
@@ -69,6 +70,10 @@ def pack_row(run: Path) -> dict:
         "beta": (fit["beta"].get("value"), fit["beta"].get("ci95")),
         # the same within each decade of t_w (absent in fits before it was written)
         "beta_by_decade": [(b["value"], b["ci95"]) for b in fit.get("beta_by_decade", [])],
+        # without the tau beyond their t_w's longest lag, and how many those are
+        "beta_within_lags": ((fit.get("beta_within_lags") or {}).get("value"),
+                             (fit.get("beta_within_lags") or {}).get("ci95")),
+        "tau_beyond_lags": len((fit.get("beta_within_lags") or {}).get("t_w_left_out", [])),
         "x": (trap.get("dsigma_over_sigma0"), trap.get("dsigma_over_sigma0_ci95")),
         "model_beta": (trap.get("model_exponents", {}).get("beta"),
                        trap.get("model_exponents", {}).get("beta_ci95")),
@@ -156,6 +161,8 @@ MARKDOWN = (
     ("β [95 %]", lambda name, r: _ci(r["beta"])),
     ("β by decade of t_w (1–10, 10–100, ...)", lambda name, r: "; ".join(
         _ci(b) for b in r["beta_by_decade"]) or "n/a"),
+    ("β, τ within lags (τ left out)", lambda name, r: f"{_ci(r['beta_within_lags'])} "
+                                                       f"({r['tau_beyond_lags']})"),
     ("α [95 %]", lambda name, r: _ci(r["alpha"])),
     ("x [95 %]", lambda name, r: _ci(r["x"])),
     ("controls", lambda name, r: r["controls"]),

@@ -375,6 +375,26 @@ def test_beta_by_decade_tells_growth_from_a_plateau():
     assert aging.power_law_by_decade([], [], []) == []
 
 
+def test_beta_within_lags_leaves_out_the_extrapolated_tau():
+    # tau = 3 t_w^0.5 (exact, 5 % errors) within the lags; at the two last t_w the fit gave
+    # tau beyond the longest lag, on a steeper law: beta over all t_w follows them, the fit
+    # within the lags does not
+    tw = np.array([1, 2, 4, 8, 16, 32, 64, 100], float)
+    tau = 3.0 * tw**0.5
+    tau[-2:] = [80.0, 150.0]
+    lags = np.array([40, 40, 40, 40, 40, 40, 64, 100], float)
+    fit, left_out = aging.power_law_within_lags(tw, tau, 0.05 * tau, lags)
+    assert left_out == [64, 100]
+    assert fit.n == 6 and fit["beta"] == pytest.approx(0.5, abs=1e-9)
+    assert fits.fit_power_law(tw, tau, 0.05 * tau)["beta"] > 0.6
+    # nothing beyond the lags: the same fit as over every t_w
+    same, none = aging.power_law_within_lags(tw[:6], tau[:6], 0.05 * tau[:6], lags[:6])
+    assert none == [] and same["beta"] == pytest.approx(0.5, abs=1e-9)
+    # fewer than MIN_TW left: no fit, and still the list
+    assert aging.power_law_within_lags(tw, tau, 0.05 * tau, np.ones(8)) == (
+        None, [int(t) for t in tw])
+
+
 def test_a_probe_pooled_over_packs_sees_the_union_of_their_beads(tmp_path):
     a = analyse_aging(_aging_member(tmp_path / "a", n_pre=5, c=(8e-9) ** 2, seed=2))
     b = analyse_aging(_aging_member(tmp_path / "b", n_pre=5, c=(16e-9) ** 2, seed=3))

@@ -151,6 +151,12 @@ def test_fit_recovers_alpha_beta_and_tau(synthetic):
     for tw, tau, a in zip(tab["t_w"], tab["tau"], tab["alpha"], strict=True):
         assert tau == pytest.approx(spec.A * max(tw, 1) ** spec.beta, rel=1e-3), tw
         assert a == pytest.approx(spec.alpha, rel=1e-3)
+    # beta without the tau beyond their longest lag: the same law, over those t_w
+    within = out["beta_within_lags"]
+    beyond = [tw for tw, tau, lag in zip(tab["t_w"], tab["tau"], tab["max_lag"], strict=True)
+              if tau > lag]
+    assert within["t_w_left_out"] == beyond
+    assert within["value"] == pytest.approx(spec.beta, rel=1e-3)
     with h5py.File(syn.root / "run.h5") as h5:
         g, tw, lag = h5["fit/g"][()], h5["fit/t_w"][()], h5["fit/lag"][()]
     assert np.max(np.abs(g - spec.g(tw, lag))) < 1e-4

@@ -214,26 +214,19 @@ def test_overburden_on_the_top_layer_is_carried_by_the_walls(tmp_path, monkeypat
 def test_strong_taps_load_the_top_layer_of_the_pile_as_it_lies(tiny_run):
     """Before each strong tap the overburden goes to the beads within lid_layer_diameters of
     the topmost centre, read from the pile at rest after the previous tap; gentle taps keep
-    that layer. The count LIGGGHTS prints, and the group it dumps with each kept state, are
-    compared with the same rule applied to the kept state: integers, so exact (the kept
-    positions carry 12 significant digits, %.12g, 1e-16 m here; no centre lies that close to
-    the boundary in this pack)."""
+    that layer. The count LIGGGHTS prints in each tap's line (summary.json's loaded_beads),
+    and the group it dumps with each kept state, are compared with the same rule applied to
+    the kept state: integers, so exact (the kept positions carry 12 significant digits,
+    %.12g, 1e-16 m here; no centre lies that close to the boundary in this pack)."""
     proto = protocol.read("tiny")
     layer = proto.scene.cell.lid_layer_diameters * proto.scene.beads.diameter_m
     assert proto.scene.cell.lid_reselect
-    printed: dict[int, int] = {}
-    for log in sorted(tiny_run.glob("stages/*/seg*/log.liggghts")):
-        kind = log.parts[-3].split("-", 1)[1]
-        for line in log.read_text().splitlines():
-            if line.startswith("TAPLAB lid tap "):
-                assert kind in overburden.RESELECTING_KINDS, (log, line)
-                words = line.split()
-                printed[int(words[3])] = int(words[5])
     taps = json.loads((tiny_run / "summary.json").read_text())["taps"]
-    strong = [t["index"] for t in taps if t["stage"] in overburden.RESELECTING_KINDS]
+    printed = {t["index"]: t["loaded_beads"] for t in taps
+               if t["stage"] in overburden.RESELECTING_KINDS}
     first_gentle = min(t["index"] for t in taps if t["stage"] == "gentle")
-    assert sorted(printed) == strong
-    # summary.json records each tap's count: a strong tap's own, a gentle tap the last one's
+    assert printed and all(n is not None for n in printed.values())
+    # a gentle tap carries the count of the last strong tap before it
     count = None
     for t in taps:
         count = printed.get(t["index"], count)

@@ -18,6 +18,7 @@ from taplab.analysis.compaction import fit_compaction, phi_column, phi_s, phi_s_
 from taplab.analysis.controls import pack_controls
 from taplab.analysis.figures import fit as fit_figures
 from taplab.analysis.pipeline import fit_trap, readers
+from taplab.analysis.pipeline.numtext import interval
 from taplab.workflow import store
 from taplab.workflow.errors import ConfigError, DataError, InputError, TaplabError
 from taplab.workflow.layout import FIT
@@ -137,6 +138,13 @@ def aging_block(res: aging.AgingResult) -> dict:
          "n": 0 if f is None else f.n}
         for low, high, f in aging.power_law_by_decade(out["tau"]["t_w"], out["tau"]["tau"],
                                                       out["tau"]["tau_err"])]
+    # beta without the tau that lie beyond their t_w's longest lag (extrapolated decays)
+    within, left_out = aging.power_law_within_lags(
+        out["tau"]["t_w"], out["tau"]["tau"], out["tau"]["tau_err"], out["tau"]["max_lag"])
+    out["beta_within_lags"] = {
+        "value": None if within is None or not within.success else within["beta"],
+        "ci95": None if within is None or not within.success else list(within.ci["beta"]),
+        "n": 0 if within is None else within.n, "t_w_left_out": left_out}
     out["tau"]["unsuccessful"] = {str(tw): r.message for tw, r in sorted(res.per_tw.items())
                                   if not r.success}
     return out
@@ -256,6 +264,11 @@ def describe(out: dict) -> list[str]:
              f"dsigma/(mu sigma0) = {fmt(trap.get('dsigma_over_sigma0'))} "
              f"-> {Path(out['run']) / FIT_JSON}"]
     lines.extend(f"  note: {msg}" for msg in out.get("messages", []))
+    within = out.get("beta_within_lags") or {}
+    if within.get("t_w_left_out"):
+        lines.append(f"  note: {len(within['t_w_left_out'])} tau beyond their longest lag "
+                     f"(t_w = {', '.join(map(str, within['t_w_left_out']))}); without them "
+                     f"beta = {interval(within.get('value'), within.get('ci95'))}")
     return lines
 
 

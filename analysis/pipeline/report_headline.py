@@ -26,7 +26,7 @@ import numpy as np
 from taplab.analysis.compaction import phi_column
 from taplab.analysis.compaction import phi_s as phi_s_of
 from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, tau_at
-from taplab.analysis.pipeline.report_html import is_number, num
+from taplab.analysis.pipeline.numtext import interval, is_number, num
 from taplab.analysis.pipeline.report_numbers import (
     AGGREGATE_NAMES,
     Row,
@@ -37,7 +37,6 @@ from taplab.analysis.pipeline.report_numbers import (
     first_block,
     fractions,
     get,
-    interval,
     missing,
     other_aggregates,
     probing_stage,

@@ -44,19 +44,6 @@ def fmt(value: Any) -> str:
     return str(value)
 
 
-def num(value: Any, digits: int = 3) -> str:
-    """A number with ``digits`` significant digits (``—`` for anything else)."""
-    if not is_number(value):
-        return "—"
-    return f"{float(value):.{digits}g}"
-
-
-def is_number(value: Any) -> bool:
-    """True for a finite int or float (not a bool)."""
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and value == value and abs(value) != float("inf"))
-
-
 # ------------------------------------------------------------------------------ tables
 
 

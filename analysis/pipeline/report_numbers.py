@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 from taplab.analysis.pipeline.fit_sweep import TW_COMPARE
-from taplab.analysis.pipeline.report_html import is_number, num
+from taplab.analysis.pipeline.numtext import is_number, num
 
 NOT_MEASURED = "not measured"
 
@@ -82,14 +82,6 @@ def get(obj: Any, *path: str) -> Any:
             return None
         obj = obj.get(key)
     return obj
-
-
-def interval(value: Any, ci: Any, digits: int = 3) -> str:
-    """``value [lo, hi]`` (95 % interval), or the value alone."""
-    text = num(value, digits)
-    if isinstance(ci, (list, tuple)) and len(ci) == 2 and all(is_number(c) for c in ci):
-        text += f" [{num(ci[0], digits)}, {num(ci[1], digits)}]"
-    return text
 
 
 def series(values: Sequence[float]) -> str:

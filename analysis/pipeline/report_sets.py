@@ -20,6 +20,7 @@ from urllib.parse import quote
 
 from taplab.analysis.pipeline import report_replicas
 from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, member_row
+from taplab.analysis.pipeline.numtext import interval, num
 from taplab.analysis.pipeline.report_data import ReportData, collect
 from taplab.analysis.pipeline.report_figures import find_figures
 from taplab.analysis.pipeline.report_headline import run_headline
@@ -30,10 +31,9 @@ from taplab.analysis.pipeline.report_html import (
     anchor,
     figure_sections,
     mapping_html,
-    num,
     scroll,
 )
-from taplab.analysis.pipeline.report_numbers import Sources, headline_html, interval
+from taplab.analysis.pipeline.report_numbers import Sources, headline_html
 from taplab.workflow import replicas, sweeps
 from taplab.workflow.errors import TaplabError
 from taplab.workflow.layout import RunLayout

@@ -1,0 +1,26 @@
+"""Numbers as text: the one rule for a value and its 95 % interval in tables and notes."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def is_number(value: Any) -> bool:
+    """True for a finite int or float (not a bool)."""
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and value == value and abs(value) != float("inf"))
+
+
+def num(value: Any, digits: int = 3) -> str:
+    """A number with ``digits`` significant digits (``—`` for anything else)."""
+    if not is_number(value):
+        return "—"
+    return f"{float(value):.{digits}g}"
+
+
+def interval(value: Any, ci: Any, digits: int = 3) -> str:
+    """``value [lo, hi]`` (95 % interval), or the value alone."""
+    text = num(value, digits)
+    if isinstance(ci, (list, tuple)) and len(ci) == 2 and all(is_number(c) for c in ci):
+        text += f" [{num(ci[0], digits)}, {num(ci[1], digits)}]"
+    return text
