@@ -433,3 +433,9 @@ def test_a_replica_sets_pooled_probe_is_the_pool_of_its_passing_packs(tmp_path):
     assert block["n_particles"] > max(analyse_aging(d).n_particles.max() for d in dirs)
     one = pooled_probe(["replica=1"], results[:1])
     assert "beta" not in one and "fewer than two" in one["message"]
+    # a set pools the analyses its packs' fits made: the same as analysing them again
+    from taplab.analysis.pipeline.fit import FitOptions, fit_and_analyse
+
+    fit, res = fit_and_analyse(dirs[0], FitOptions(figures=False))
+    np.testing.assert_array_equal(res.X, results[0].X)
+    assert fit["beta"]["value"] == aging_block(results[0])["beta"]["value"]
