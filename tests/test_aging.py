@@ -439,3 +439,16 @@ def test_a_replica_sets_pooled_probe_is_the_pool_of_its_passing_packs(tmp_path):
     fit, res = fit_and_analyse(dirs[0], FitOptions(figures=False))
     np.testing.assert_array_equal(res.X, results[0].X)
     assert fit["beta"]["value"] == aging_block(results[0])["beta"]["value"]
+
+
+def test_taplab_fit_says_which_tau_it_left_out_of_beta_within_lags():
+    from taplab.analysis.pipeline.fit import describe
+
+    out = {"run": "r", "alpha": {"value": 1.2}, "beta": {"value": 0.8}, "messages": [],
+           "beta_within_lags": {"value": 0.55, "ci95": [0.4, 0.7], "n": 6,
+                                "t_w_left_out": [64, 100]}}
+    lines = describe(out)
+    assert lines[-1] == ("  note: 2 tau beyond their longest lag (t_w = 64, 100); without them "
+                         "beta = 0.55 [0.4, 0.7]")
+    out["beta_within_lags"]["t_w_left_out"] = []
+    assert not any("longest lag" in line for line in describe(out))
