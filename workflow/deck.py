@@ -17,7 +17,14 @@ from typing import Any
 import jinja2
 from taplab.workflow import overburden
 from taplab.workflow.dumps import PAIR_KEYWORDS, WALL_KEYWORDS
-from taplab.workflow.protocol import Prepare, Protocol, TapStage, stage_modulus
+from taplab.workflow.protocol import (
+    Prepare,
+    Protocol,
+    TapStage,
+    stage_modulus,
+    stage_scene,
+    stage_timestep,
+)
 from taplab.workflow.scene import Scene
 
 #: LIGGGHTS 3.8 in SI units accepts Young's moduli up to 1 GPa unless ``hard_particles yes``.
@@ -109,7 +116,7 @@ def kinetic_scale(proto: Protocol, stage_index: int) -> float:
     The larger of m g' d and, for a tap stage, the kinetic energy of a bead moving at the
     cell's peak speed; for the preparation, the free fall from the top of the insertion region.
     """
-    scene = proto.scene
+    scene = stage_scene(proto, stage_index)
     m = scene.beads.mass_kg
     st = proto.stages[stage_index]
     base = scene.energy_scale()
@@ -120,12 +127,12 @@ def kinetic_scale(proto: Protocol, stage_index: int) -> float:
 
 
 def _common(proto: Protocol, stage_index: int, np_ranks: int, contacts: bool) -> dict[str, Any]:
-    scene = proto.scene
+    scene = stage_scene(proto, stage_index)
     b, f = scene.beads, scene.fluid
     d, _w = b.classes()
     nt = len(d) + 1
     modulus = stage_modulus(proto, stage_index)
-    dt, nper = scene.timestep(modulus)
+    dt, nper = stage_timestep(proto, stage_index)
     n = scene.cell.count(b)
     rel = scene.relaxation
     check_steps = max(1, round(rel.check_interval_s / dt))
@@ -230,7 +237,7 @@ def render_taps(proto: Protocol, stage_index: int, first_tap: int, last_tap: int
     """
     st = proto.stages[stage_index]
     assert isinstance(st, TapStage)
-    scene = proto.scene
+    scene = stage_scene(proto, stage_index)
     vib = scene.vibration
     contact_cond = _condition(keep_contacts, first_tap, last_tap)
     ctx = _common(proto, stage_index, np_ranks, contacts=bool(contact_cond))

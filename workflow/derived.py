@@ -23,7 +23,7 @@ from typing import Any
 from taplab.workflow import liggghts, store
 from taplab.workflow.errors import DataError
 from taplab.workflow.layout import H5, PARAMS, STATES, SUMMARY, RunLayout
-from taplab.workflow.protocol import Protocol, TapStage, from_dict
+from taplab.workflow.protocol import Protocol, TapStage, from_dict, stage_scene, stage_timestep
 from taplab.workflow.results import taps_table
 
 #: A finished segment's record.
@@ -225,8 +225,11 @@ def summary_of(layout: RunLayout, proto: Protocol, segs: Segments, status: str,
         mine = [t for t in records if t["stage_index"] == i]
         entry: dict[str, Any] = {"index": i, "kind": st.kind, "taps": len(mine)}
         if isinstance(st, TapStage):
+            own = stage_scene(proto, i)
+            dt_i, _ = stage_timestep(proto, i)
             entry.update(amplitude_m=st.amplitude_m,
-                         gamma=scene.vibration.gamma(st.amplitude_m))
+                         gamma=own.vibration.gamma(st.amplitude_m),
+                         timestep_s=dt_i, cycles=own.vibration.cycles)
             if st.target_phi is not None:
                 entry["target_phi"] = st.target_phi
                 last = mine[-1]["phi_surface"] if mine else None

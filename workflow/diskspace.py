@@ -142,7 +142,8 @@ def estimate(proto: Protocol, keep_dumps: bool = False) -> Estimate:
             continue
         p, c, s = _stage_counts(st)
         n_p, n_c, segments, taps = n_p + p, n_c + c, segments + s, taps + st.taps
-        runs += st.taps * (scene.vibration.cycles + checks)
+        cycles = st.cycles if st.cycles is not None else scene.vibration.cycles
+        runs += st.taps * (cycles + checks)
         if s:
             # the last segment of a stage may hold more states than the average one
             one_segment = max(one_segment, (math.ceil(p / s) + 1) * text_p

@@ -89,6 +89,15 @@ class TapStage:
                                            "compaction); the pack re-settles at it first")
     settle_max_s: float = spec(0.02, "s", lo=0.0, lo_open=True, hi=10.0, doc="cap on the "
                                "re-settling when the modulus changes at this stage")
+    dt_fraction: float | None = spec(
+        None, lo=0.0, lo_open=True, added=True,
+        doc="this stage's time step as a fraction of its Rayleigh time, if not the scene's "
+        "(a probe at another dt from the same compacted pack: a paired knob)")
+    cycles: int | None = spec(
+        None, lo=1, hi=100_000, added=True,
+        doc="this stage's cycles per tap, if not the scene's (a null tap lasts as long)")
+    force_dt: bool = spec(False, added=True, doc="accept this stage's dt_fraction above the "
+                          "scene's numerics.max_stable_fraction")
 
     def validate(self, path: str, source: str | None) -> None:
         if self.target_phi is not None and self.kind != "compact":
@@ -134,6 +143,30 @@ def stage_modulus(proto: Protocol, index: int) -> float:
     return proto.scene.beads.youngs_modulus_pa if own is None else own
 
 
+def stage_scene(proto: Protocol, index: int) -> Scene:
+    """The scene as stage ``index`` runs it: its own ``dt_fraction`` and ``cycles``, if set.
+
+    The modulus stays the scene's here (:func:`stage_modulus` gives the stage's): the
+    preparation's modulus is what a stage re-settles from.
+    """
+    st = proto.stages[index]
+    scene = proto.scene
+    dt = getattr(st, "dt_fraction", None)
+    cycles = getattr(st, "cycles", None)
+    if dt is not None:
+        scene = dataclasses.replace(scene, numerics=dataclasses.replace(
+            scene.numerics, dt_fraction=dt, force_dt=True))
+    if cycles is not None:
+        scene = dataclasses.replace(scene, vibration=dataclasses.replace(
+            scene.vibration, cycles=cycles))
+    return scene
+
+
+def stage_timestep(proto: Protocol, index: int) -> tuple[float, int]:
+    """(dt, steps per vibration period) of stage ``index``: its modulus, its dt_fraction."""
+    return stage_scene(proto, index).timestep(stage_modulus(proto, index))
+
+
 @dataclass(frozen=True)
 class Protocol:
     """A named sequence of stages on one scene."""
@@ -161,6 +194,25 @@ class Protocol:
                 raise InputError(f"stages[{i}].amplitude_m", st.amplitude_m,
                                  f"<= {0.25 * d:g} m (a quarter bead diameter: a larger "
                                  "motion moves the cell out of the simulation box)", source)
+            self._validate_stage_numerics(i, st, source)
+
+    def _validate_stage_numerics(self, i: int, st: TapStage, source: str | None) -> None:
+        """A stage's own dt and cycles obey the scene's rules for them."""
+        num, vib = self.scene.numerics, self.scene.vibration
+        if st.dt_fraction is not None and st.dt_fraction > num.max_stable_fraction \
+                and not (st.force_dt or num.force_dt):
+            raise InputError(f"stages[{i}].dt_fraction", st.dt_fraction,
+                             f"<= scene.numerics.max_stable_fraction = "
+                             f"{num.max_stable_fraction:g} (Rayleigh times) unless "
+                             f"stages[{i}].force_dt = true", source)
+        if st.force_dt and st.dt_fraction is None:
+            raise InputError(f"stages[{i}].force_dt", st.force_dt,
+                             "only with this stage's own dt_fraction", source)
+        if st.cycles is not None and vib.envelope == "ramps" \
+                and st.cycles < 2 * vib.ramp_cycles:
+            raise InputError(f"stages[{i}].cycles", st.cycles,
+                             f">= 2 ramp_cycles = {2 * vib.ramp_cycles} with envelope "
+                             "'ramps' (a rising and a falling ramp)", source)
 
     # -- identity ----------------------------------------------------------------------
     def inputs(self) -> dict[str, Any]:
@@ -192,14 +244,17 @@ class Protocol:
         for st in self.stages:
             d = to_dict(st)
             if isinstance(st, TapStage):
-                vib = self.scene.vibration
+                own = stage_scene(self, len(stages))
+                vib = own.vibration
                 d["gamma"] = vib.gamma(st.amplitude_m)
                 d["peak_acceleration_m_s2"] = vib.peak_acceleration(st.amplitude_m)
                 d["peak_speed_m_s"] = vib.peak_speed(st.amplitude_m)
                 e = stage_modulus(self, len(stages))
-                dt, n = self.scene.timestep(e)
+                dt, n = own.timestep(e)
                 d["youngs_modulus_used_pa"] = e
                 d["timestep_s"], d["steps_per_period"] = dt, n
+                d["dt_fraction_used"] = own.numerics.dt_fraction
+                d["cycles_used"] = vib.cycles
             stages.append(d)
         return {"name": self.name, "description": self.description, "scene": scene,
                 "stages": stages, "run_hash": self.run_hash()}
@@ -229,28 +284,54 @@ def _load_stage(i: int, data: Any, source: str | None) -> Stage:
                      + ", ".join(f"'{k}'" for k in TAP_KINDS), source)
 
 
-def _set_path(doc: dict[str, Any], path: str, value: Any, source: str | None) -> None:
-    """Set ``doc[path]`` for a dotted path such as ``stages[1].taps``."""
-    node: Any = doc
-    parts = path.split(".")
-    for i, part in enumerate(parts):
-        last = i == len(parts) - 1
+def set_path(doc: dict[str, Any], path: str, value: Any, source: str | None = None,
+             where: str = "sweep") -> None:
+    """Set ``doc[path]`` for a dotted path such as ``stages[1].taps``.
+
+    An index may be a slice, ``stages[4:]`` or ``stages[3:6]``: the rest of the path is set in
+    every stage of it (a knob applied to every stage of the probe). ``where`` names the table
+    the path came from in an error (``sweep``, ``cells[2].set``).
+    """
+    def fail() -> InputError:
+        return InputError(f"{where}.{path}", value, "a path to an existing key, e.g. "
+                          "'stages[1].taps', 'stages[4:].dt_fraction' or "
+                          "'scene.beads.friction'", source)
+
+    def walk(node: Any, parts: list[str]) -> None:
+        part, rest = parts[0], parts[1:]
         name, _, idx = part.partition("[")
-        try:
-            if idx:
-                node = node.setdefault(name, []) if name else node
-                k = int(idx.rstrip("]"))
-                if last:
-                    node[k] = value
-                else:
-                    node = node[k]
-            elif last:
+        if name:
+            if not isinstance(node, dict):
+                raise fail()
+            if not idx and not rest:
                 node[name] = value
+                return
+            node = node.setdefault(name, [] if idx else {})
+        if not idx:
+            walk(node, rest)
+            return
+        if not isinstance(node, list) or not idx.endswith("]"):
+            raise fail()
+        index = idx[:-1]
+        try:
+            if ":" in index:
+                lo, _, hi = index.partition(":")
+                picked = range(len(node))[slice(int(lo) if lo else None,
+                                                int(hi) if hi else None)]
+                if not picked:
+                    raise fail()
             else:
-                node = node.setdefault(name, {})
-        except (IndexError, ValueError, AttributeError, TypeError):
-            raise InputError(f"sweep.{path}", value, "a path to an existing key, e.g. "
-                             "'stages[1].taps' or 'scene.beads.friction'", source) from None
+                picked = [int(index)]
+                _ = node[picked[0]]  # an index out of range is the user's error
+        except (ValueError, IndexError):
+            raise fail() from None
+        for k in picked:
+            if rest:
+                walk(node[k], rest)
+            else:
+                node[k] = copy.deepcopy(value)
+
+    walk(doc, path.split("."))
 
 
 def variants(data: Any, source: str | None = None) -> list[tuple[str, Protocol]]:
@@ -275,7 +356,7 @@ def variants(data: Any, source: str | None = None) -> list[tuple[str, Protocol]]
     out = []
     for v in values:
         doc = copy.deepcopy(base)
-        _set_path(doc, path, v, source)
+        set_path(doc, path, v, source)
         label = f"{path.rsplit('.', 1)[-1]}={v}"
         if "/" in label or any(ord(c) < 32 or ord(c) == 127 for c in label):
             # each variant runs in OUT/LABEL
@@ -343,7 +424,8 @@ def resolve(name_or_path: str) -> Path:
                       f"(shipped: {', '.join(sorted(table))})")
 
 
-def _load_toml(name_or_path: str) -> tuple[dict[str, Any], str]:
+def load_document(name_or_path: str) -> tuple[dict[str, Any], str]:
+    """A protocol file (or shipped name) parsed as TOML: (document, its path), unvalidated."""
     path = resolve(name_or_path)
     try:
         return tomllib.loads(path.read_text()), str(path)
@@ -358,7 +440,7 @@ def _load_toml(name_or_path: str) -> tuple[dict[str, Any], str]:
 
 def read_variants(name_or_path: str) -> list[tuple[str, Protocol]]:
     """Read a protocol file: [(label, protocol)], one entry per sweep value ("" if none)."""
-    data, source = _load_toml(name_or_path)
+    data, source = load_document(name_or_path)
     return variants(data, source)
 
 

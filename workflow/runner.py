@@ -41,7 +41,8 @@ from taplab.workflow.protocol import (
     TapStage,
     digest,
     read_variants,
-    stage_modulus,
+    stage_scene,
+    stage_timestep,
 )
 from taplab.workflow.rundir import RunDir
 
@@ -266,7 +267,7 @@ class Runner:
                                    on_mark=lambda _line: progress.tap(1) if stage else None,
                                    stage=f"{stage_index:02d}-{kind}", tap=first_tap)
         t1 = time.perf_counter()
-        dt = self.proto.scene.timestep(stage_modulus(self.proto, stage_index))[0]
+        dt = stage_timestep(self.proto, stage_index)[0]
         facts = ingest.ingest_segment(seg, self.window, kind, dt,
                                       keep_dumps=self.options.keep_dumps)
         t2 = time.perf_counter()
@@ -301,7 +302,7 @@ class Runner:
                     stage: TapStage | None, facts: dict[int, dict[str, Any]]) -> dict[str, Any]:
         tap = int(mark["tap"])
         f = facts.get(tap, {})
-        vib = self.proto.scene.vibration
+        vib = stage_scene(self.proto, stage_index).vibration
         amp = stage.amplitude_m if stage else 0.0
         bead_volume = self._bead_volume()
         return {
