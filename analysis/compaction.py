@@ -55,20 +55,76 @@ def phi_s_gauges(taps: dict[str, np.ndarray], stage: str, initial: dict | None =
     return {g: phi_s(taps, stage, initial, g) for g in GAUGES}
 
 
+#: The fitted taps, in words (``fit.json``'s ``compaction.taps``) and on the figure.
+STRONG = ("strong taps before the probing stage", "strong taps, before the probe")
+PROBE = ("the probing stage's taps (no strong taps before it)", "the probe's taps")
+
+
+def compaction_taps(taps: dict[str, np.ndarray], stage: str | None
+                    ) -> tuple[np.ndarray, str, str, str | None]:
+    """The taps the compaction laws describe: the strong taps before the probing stage.
+
+    Knight's law and the stretched exponential describe a pack compacted by taps from its
+    preparation on; the null taps that rest it (amplitude 0), the probing stage's plateau and
+    the strong taps of a reset after it are other processes. So the laws are fitted to the
+    taps with an amplitude > 0 (without an ``amplitude_m`` column, of stages other than
+    ``null``) before the first tap of ``stage``, when at least
+    :data:`~taplab.analysis.fits.MIN_COMPACTION_POINTS` of them have a finite phi. A protocol
+    without strong taps before its probe (a loose pack compacted, if at all, by the gentle
+    taps themselves) has them fitted to the probing stage's first block of taps. Otherwise
+    nothing is fitted: with fewer points a four-parameter law interpolates instead of being
+    tested.
+
+    Returns
+    -------
+    use, taps, short, why_not
+        The mask of the taps to fit; what they are, in words (``fit.json``'s ``taps``) and
+        shorter (the figure's legend); why nothing is fitted (``None`` when the mask has
+        enough taps).
+    """
+    col = phi_column(taps)
+    n = len(taps[col]) if col else 0
+    finite = np.isfinite(np.asarray(taps[col], dtype=float)) if col else np.zeros(0, bool)
+    names = np.asarray(taps.get("stage", np.array([stage] * n))).astype(str)
+    probe = np.nonzero(names == stage)[0] if stage is not None else np.zeros(0, int)
+    start = int(probe[0]) if probe.size else n
+    before = np.arange(n) < start
+    amp = np.asarray(taps["amplitude_m"], dtype=float) if "amplitude_m" in taps else None
+    tapped = (amp > 0) if amp is not None and np.isfinite(amp).all() else names != "null"
+    strong = before & tapped & finite
+    need = fits.MIN_COMPACTION_POINTS
+    if strong.sum() >= need:
+        return strong, *STRONG, None
+    if not strong.any() and probe.size:
+        # the probing stage's first unbroken block: a later block (after a reset) is not it
+        end = start + int(np.argmin(np.append(names[start:] == stage, False)))
+        block = (np.arange(n) >= start) & (np.arange(n) < end) & finite
+        if block.sum() >= need:
+            return block, *PROBE, None
+        return block, *PROBE, (f"only {int(block.sum())} probing taps and no strong taps "
+                               f"before them: the compaction laws need {need}")
+    return strong, *STRONG, (f"only {int(strong.sum())} strong taps before the probing stage: "
+                             f"the compaction laws need {need}")
+
+
 def fit_compaction(taps: dict[str, np.ndarray], stage: str | None, label: str
                    ) -> tuple[dict[str, Any], dict[str, Any] | None]:
-    """Fit the compaction laws to phi(n) of the taps before the probing stage (or all).
+    """Fit the compaction laws to phi(n) of the taps they describe (:func:`compaction_taps`).
 
     Knight's inverse-logarithmic law (:func:`taplab.analysis.fits.fit_knight`) and a
     stretched exponential (:func:`taplab.analysis.fits.fit_compaction_stretched`), on the
-    taps before ``stage`` when there are at least
-    :data:`~taplab.analysis.fits.MIN_COMPACTION_POINTS` of them, else on all.
+    strong taps before ``stage``; ``n`` is the global tap number (the first tap of the
+    protocol is 1).
 
     Returns
     -------
     block, curve
-        The JSON block of ``fit.json`` and the figure's curve (``None`` without a phi
-        column).
+        The JSON block of ``fit.json`` (``taps`` says which taps the laws describe,
+        ``n_taps`` how many, ``n_range`` the first and last fitted; a law not fitted has
+        ``success`` false and a ``message``) and the figure's curve (``None`` without a phi
+        column): every tap's ``n`` and ``phi``, the fits, the fitted taps ``n_fit`` (the laws
+        are drawn over their range only), ``fitted_to`` (those taps in words, for the legend)
+        and ``note`` (why no law is drawn, or ``""``).
     """
     col = phi_column(taps)
     if col is None:
@@ -76,22 +132,25 @@ def fit_compaction(taps: dict[str, np.ndarray], stage: str | None, label: str
     phi = np.asarray(taps[col], dtype=float)
     n_all = np.arange(1, len(phi) + 1, dtype=float)
     names = np.asarray(taps.get("stage", np.array([stage] * len(phi)))).astype(str)
-    pre = names != stage
-    use = pre if pre.sum() >= fits.MIN_COMPACTION_POINTS else np.ones(len(phi), bool)
-    use &= np.isfinite(phi)
-    out: dict = {"column": col, "taps": "before the probing stage" if use is pre else "all",
-                 "n_taps": int(use.sum())}
+    use, which, short, why_not = compaction_taps(taps, stage)
+    n_fit = n_all[use] if why_not is None else n_all[:0]
+    span = [int(n_fit.min()), int(n_fit.max())] if n_fit.size else None
+    out: dict = {"column": col, "taps": which, "n_taps": int(use.sum()), "n_range": span}
     results = {}
     for key, fn in (("knight", fits.fit_knight), ("stretched", fits.fit_compaction_stretched)):
+        if why_not is not None:
+            out[key] = {"success": False, "message": why_not}
+            continue
         try:
-            r = fn(n_all[use], phi[use])
+            r = fn(n_fit, phi[use])
         except InputError as exc:
             out[key] = {"success": False, "message": str(exc)}
             continue
         results[key] = r
         out[key] = r.as_dict()
-    first_probe = np.nonzero(~pre)[0]
+    first_probe = np.nonzero(names == stage)[0] if stage is not None else np.zeros(0, int)
     curve = {"n": n_all, "phi": phi, "label": f"{label} ({col})", "fits": results,
-             "n_fit": n_all[use], "n_probe": float(n_all[first_probe[0]])
-             if first_probe.size else None}
+             "n_fit": n_fit, "fitted_to": f"taps {span[0]}–{span[1]} ({short})" if span else "",
+             "note": why_not or "",
+             "n_probe": float(n_all[first_probe[0]]) if first_probe.size else None}
     return out, curve

@@ -170,7 +170,8 @@ def test_fit_recovers_the_compaction_law_and_phi_s(synthetic):
     syn, _, out = synthetic
     spec = syn.spec
     comp = out["compaction"]
-    assert comp["taps"] == "before the probing stage" and comp["n_taps"] == spec.n_pre
+    assert comp["taps"] == "strong taps before the probing stage"
+    assert comp["n_taps"] == spec.n_pre and comp["n_range"] == [1, spec.n_pre]
     for name, value in zip(("phi_f", "dphi", "B", "n0"), spec.knight, strict=True):
         assert comp["knight"][name] == pytest.approx(value, rel=1e-4), name
     assert out["phi_s"] == pytest.approx(float(fits.knight_law(spec.n_pre, *spec.knight)),

@@ -108,6 +108,46 @@ def tau_vs_tw(curves: Sequence[dict], path: Path) -> Path:
     return save(fig, path)
 
 
+def draw_compaction(ax, curves: Sequence[dict]) -> None:
+    """Draw Fig. 1 on ``ax``: ``phi(n)`` of each run, and each law over the taps it was fitted to.
+
+    Parameters
+    ----------
+    ax
+        A matplotlib ``Axes``.
+    curves
+        As :func:`compaction` takes them.
+    """
+    for i, c in enumerate(curves):
+        n, phi = np.asarray(c["n"], float), np.asarray(c["phi"], float)
+        # a curve whose laws could not be fitted says why in its own legend entry
+        label = c["label"] + (f": {c['note']}" if c.get("note") else "")
+        line = ax.plot(n, phi, "os^vd"[i % 5], ms=3, mfc="none", label=label)[0]
+        col = line.get_color()
+        if c.get("n_probe") is not None:
+            ax.axvline(c["n_probe"], color=col, lw=0.6, ls=":")
+        nf = np.asarray(c.get("n_fit", n), float)
+        if nf.size == 0:  # nothing fitted (too few taps, or no finite phi)
+            continue
+        # a law is drawn over the taps it describes only: run on, it would pass through the
+        # probing stage's plateau as if it predicted it
+        nn = np.geomspace(max(nf.min(), 1), max(nf.max(), 1), 200)
+        fitted_to = c.get("fitted_to") or f"taps {nf.min():g}–{nf.max():g}"
+        for name, style in (("knight", "-"), ("stretched", "--")):
+            r = c.get("fits", {}).get(name)
+            if r is None or not r.success:
+                continue
+            ax.plot(nn, r.predict(nn), style, color=col, lw=1,
+                    label=f"{name}, fitted to {fitted_to}: $\\phi_f$ = {r['phi_f']:.4f}, "
+                          f"$\\chi^2_\\nu$ = {r.reduced_chi2:.2g}")
+    ax.set_xscale("log")
+    ax.set_xlabel("taps $n$ (dotted: first gentle tap)")
+    ax.set_ylabel(r"packing fraction $\phi$ [1]")
+    # below the axes: the legend names the fitted taps and is long, and inside it would hide
+    # the plateau or the rise
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16))
+
+
 def compaction(curves: Sequence[dict], path: Path) -> Path:
     """Fig. 1: ``phi(n)`` of one or several runs with the two compaction laws.
 
@@ -116,32 +156,14 @@ def compaction(curves: Sequence[dict], path: Path) -> Path:
     curves
         One dict per run: ``n`` and ``phi`` of every tap, ``label``, optional ``n_probe``
         (first tap of the probing stage, marked on the curve) and ``fits`` (``{"knight":
-        FitResult, "stretched": FitResult}``, drawn over the taps they were fitted on,
-        ``n_fit``).
+        FitResult, "stretched": FitResult}``), drawn over the range of the taps they were
+        fitted on, ``n_fit``, and labelled with ``fitted_to`` (those taps in words; by
+        default their range); ``note`` says why no law is drawn
+        (:func:`taplab.analysis.compaction.fit_compaction`).
     """
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    for i, c in enumerate(curves):
-        n, phi = np.asarray(c["n"], float), np.asarray(c["phi"], float)
-        line = ax.plot(n, phi, "os^vd"[i % 5], ms=3, mfc="none", label=c["label"])[0]
-        col = line.get_color()
-        if c.get("n_probe") is not None:
-            ax.axvline(c["n_probe"], color=col, lw=0.6, ls=":")
-        nf = np.asarray(c.get("n_fit", n), float)
-        if nf.size == 0:  # no finite phi to fit (a pile too small for a bulk box)
-            continue
-        nn = np.logspace(np.log10(max(nf.min(), 1)), np.log10(max(nf.max(), 2)), 200)
-        for name, style in (("knight", "-"), ("stretched", "--")):
-            r = c.get("fits", {}).get(name)
-            if r is None or not r.success:
-                continue
-            ax.plot(nn, r.predict(nn), style, color=col, lw=1,
-                    label=f"{name}: $\\phi_f$ = {r['phi_f']:.4f}, "
-                          f"$\\chi^2_\\nu$ = {r.reduced_chi2:.2g}")
-    ax.set_xscale("log")
-    ax.set_xlabel("taps $n$ (dotted: first gentle tap)")
-    ax.set_ylabel(r"packing fraction $\phi$ [1]")
-    ax.legend(fontsize=7)
+    draw_compaction(ax, curves)
     return save(fig, path)
 
 

@@ -69,8 +69,9 @@ OTHER = "other"
 #: Captions of the figures the analyses write, by file-name prefix, in page order.
 KNOWN: tuple[tuple[str, str], ...] = (
     ("fit_compaction", "packing fraction φ(n) with the two compaction laws (Knight's "
-                       "inverse logarithm, a stretched exponential) fitted before the probing "
-                       "stage"),
+                       "inverse logarithm, a stretched exponential), each fitted to and drawn "
+                       "over the strong taps before the probing stage (the legend names the "
+                       "taps)"),
     ("report_compaction_overview", "packing fraction against tap number from summary.json, "
                                    "one colour per stage (drawn by the report: no fitted "
                                    "compaction figure yet)"),
