@@ -78,7 +78,9 @@ class Spec:
 
     def g(self, tw: np.ndarray, lag: np.ndarray) -> np.ndarray:
         tau = np.where(tw > 0, self.A * np.maximum(tw, 1) ** self.beta, self.A)
-        return fits.stretched_exponential(lag, tau, self.alpha)
+        # written out, not fits.stretched_exponential: the answer must not share the model
+        # of the fit it checks (a wrong time axis in it would then cancel out)
+        return np.exp(-((np.asarray(lag, float) / tau) ** self.alpha))
 
     def F(self, tw: np.ndarray) -> np.ndarray:
         """The trap model's yield fraction of the gentle tap after ``tw`` gentle taps."""
