@@ -20,7 +20,7 @@ from taplab.analysis.pipeline import runview as rv
 from taplab.analysis.pipeline.report_figures import SCENES, caption_of, classify
 from taplab.analysis.pipeline.report_html import Section, records_html, unique_rows
 from taplab.analysis.pipeline.report_numbers import NOT_MEASURED, Sources
-from taplab.workflow import store
+from taplab.workflow import protocol, store
 from taplab.workflow.cli import main
 from test_render import make_synthetic_run
 
@@ -89,6 +89,75 @@ def test_headline_of_a_fitted_run_against_the_paper_and_the_model(tmp_path: Path
     # the reset: F after the strong taps against the first and last gentle taps before them
     assert ("F = 0.06 at the first gentle tap after the reset, against 0.05 at the first "
             "gentle tap and 0.0025 at the last before it") in headline
+
+
+def _two_moduli(params: dict) -> dict:
+    """params.json of the dressed run as a run whose stages used two moduli: prepared and
+    compacted at 10 MPa, rested, probed and reset at 100 MPa, the probe (stage 2) with its
+    own time-step fraction (0.1) and tap length (8 cycles), as params.json records them."""
+    params["scene"]["beads"]["rayleigh_time_s"] = 1.755e-6  # at 10 MPa, the smallest class
+    params["stages"][1].update(timestep_s=1e-3 / 3799, cycles_used=3)  # a whole period
+    for st in params["stages"][2:]:
+        st.update(youngs_modulus_pa=1e8, youngs_modulus_used_pa=1e8, timestep_s=1e-3 / 12012,
+                  steps_per_period=12012, dt_fraction_used=0.15, cycles_used=3)
+    params["stages"][2].update(dt_fraction=0.1, dt_fraction_used=0.1, timestep_s=1e-3 / 18018,
+                               steps_per_period=18018, cycles=8, cycles_used=8)
+    return params
+
+
+def test_the_rows_that_depend_on_the_stage_show_the_probes_values(tmp_path: Path) -> None:
+    """make demo's report said "10 MPa (real 63 GPa, softened 6,300 ×)" for a probe at
+    100 MPa. Each row that depends on the stage shows the probe's value first and the other
+    stages' beside it; the expected numbers are written out here: 63 GPa / 100 MPa = 630,
+    t_R = 1.755 µs / sqrt(10) = 555 ns at 100 MPa (t_R ~ E^-1/2), 55.5 ns / 555 ns = 0.1,
+    and 263 ns (the scene's 2.632e-7 s) for the preparation."""
+    root = dress_run(tmp_path / "run")
+    store.write_json_atomic(root / "params.json",
+                            _two_moduli(store.read_json(root / "params.json")))
+    page = report.write_report(root, scenes=False).read_text()
+    headline = html.unescape(page[page.index('id="result"'):page.index('id="compaction"')])
+    assert ("100 MPa in the probe and stages 3–5 (null, reset, gentle); 10 MPa in stages 0 "
+            "and 1 (prepare, compact); real 63 GPa: the probe's softened 630 ×") in headline
+    assert "6,300" not in headline and "10 MPa (real" not in headline
+    assert ("55.5 ns (18,018 per period; 0.1 of the Rayleigh time 555 ns) in the probe; "
+            "263 ns (3,799 per period; 0.15 of the Rayleigh time 1.76 µs) in stages 0 "
+            "and 1 (prepare, compact); 83.3 ns (12,012 per period; 0.15 of the Rayleigh "
+            "time 555 ns) in stages 3–5 (null, reset, gentle)") in headline
+    assert "DEM time step" in headline
+    assert ("8 in the probe; 3 in stages 1 and 3–5 (compact, null, reset, gentle); at 1 kHz, "
+            "square wave reduced to its fundamental") in headline
+
+
+def test_a_run_at_one_modulus_reads_as_before_and_a_protocols_own_records_are_read() -> None:
+    """One modulus, one time step, one tap length: each row is that value alone. A
+    protocol's own params.json (Protocol.as_dict, as taplab run writes it) with a probe at
+    100 MPa and 6 cycles: the probe's values come first, the scene's (10 MPa) after."""
+    doc = {"name": "two-moduli", "scene": {"vibration": {"cycles": 4}},
+           "stages": [{"kind": "prepare"},
+                      {"kind": "compact", "amplitude_m": 3e-7, "taps": 8},
+                      {"kind": "gentle", "amplitude_m": 5e-8, "taps": 6,
+                       "youngs_modulus_pa": 1e8, "cycles": 6}]}
+    params = protocol.from_dict(doc).as_dict()
+    taps = [{"index": k + 1, "stage": "compact" if k < 8 else "gentle",
+             "stage_index": 1 if k < 8 else 2, "amplitude_m": 3e-7 if k < 8 else 5e-8}
+            for k in range(14)]
+    rows = {r.quantity: r.run for g in report_headline.run_headline(
+        Sources(params=params, summary={"taps": taps})) for r in g.rows}
+    e_row = rows["Young's modulus E of the beads"]
+    assert e_row.startswith("100 MPa in the probe; 10 MPa in stages 0 and 1 (prepare, "
+                            "compact); real 63 GPa: the probe's softened 630 ×"), e_row
+    assert rows["vibration cycles per tap"].startswith(
+        "6 in the probe; 4 in stage 1 (compact); at 1 kHz")
+    assert rows["DEM time step"].startswith("83.3 ns (12,012 per period; 0.15 of the "
+                                            "Rayleigh time 555 ns) in the probe; 263 ns")
+    plain = {"kind": "gentle", "amplitude_m": 5e-8, "taps": 6}
+    one = protocol.from_dict({**doc, "stages": [*doc["stages"][:2], plain]}).as_dict()
+    rows = {r.quantity: r.run for g in report_headline.run_headline(
+        Sources(params=one, summary={"taps": taps})) for r in g.rows}
+    assert rows["Young's modulus E of the beads"] == "10 MPa (real 63 GPa, softened 6,300 ×)"
+    assert rows["vibration cycles per tap"].startswith("4 at 1 kHz")
+    assert rows["DEM time step"] == ("263 ns (3,799 per period; 0.15 of the Rayleigh time "
+                                     "1.76 µs)")
 
 
 def test_missing_numbers_say_why(tmp_path: Path) -> None:

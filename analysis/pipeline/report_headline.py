@@ -47,6 +47,7 @@ from taplab.analysis.pipeline.report_numbers import (
     strong_stage,
     taps_of,
 )
+from taplab.analysis.pipeline.report_stages import StageRun, by_stage, probe_index, stage_runs
 
 #: A null-tap stage passes its control when its mean F is below this fraction of the
 #: gentle taps' mean F (a tap of amplitude 0 should make next to nothing slide).
@@ -273,15 +274,12 @@ def reset_row(src: Sources, stage: str | None) -> Row | None:
                "before it", PAPER_RESET, MODEL_RESET)
 
 
-def condition_rows(src: Sources, stage: str | None) -> list[Row]:
-    """Gamma of the gentle and strong taps, and the run's scaling against the experiment."""
-    scene = src.params.get("scene") if isinstance(src.params.get("scene"), Mapping) else {}
-    beads, cell, vib = (scene.get(k) or {} for k in ("beads", "cell", "vibration"))
+def _gamma_rows(src: Sources, stage: str | None, probe: Mapping[str, Any]) -> list[Row]:
     rows = []
     strong = strong_stage(src)
     for label, kind, paper in (("Γ of the gentle taps", stage, PAPER_GAMMA_GENTLE),
                                ("Γ of the strong taps", strong, PAPER_GAMMA_STRONG)):
-        st = stage_params(src, kind)
+        st = probe if kind == stage and probe else stage_params(src, kind)
         taps = [t for t in taps_of(src.summary) if t.get("stage") == kind]
         gamma = st.get("gamma", taps[0].get("gamma") if taps else None)
         amp = st.get("amplitude_m", taps[0].get("amplitude_m") if taps else None)
@@ -290,15 +288,59 @@ def condition_rows(src: Sources, stage: str | None) -> list[Row]:
         else:
             rows.append(missing(label, "no stage of that kind" if kind is None else
                                  "no Γ recorded", paper))
-    e, e_real = beads.get("youngs_modulus_pa"), beads.get("youngs_modulus_real_pa")
-    if is_number(e):
-        text = si(e, "Pa") + (f" (real {si(e_real, 'Pa')}, softened "
-                              f"{e_real / e:,.0f} ×)" if is_number(e_real) and e > 0 else "")
-        rows.append(Row("Young's modulus E of the beads", text, PAPER_E,
+    return rows
+
+
+def stage_rows(src: Sources, runs: Sequence[StageRun], probe: int | None) -> list[Row]:
+    """The rows that depend on the stage: the beads' modulus, the time step, the tap length.
+
+    Each shows the probe's value, and the other stages' where they ran at another
+    (:func:`~taplab.analysis.pipeline.report_stages.by_stage`); without stages in
+    ``params.json``, the scene's.
+    """
+    scene = src.params.get("scene") if isinstance(src.params.get("scene"), Mapping) else {}
+    beads, vib = (scene.get(k) or {} for k in ("beads", "vibration"))
+    e_real = beads.get("youngs_modulus_real_pa")
+    rows = []
+    mine = next((r for r in runs if r.index == probe), None)
+    e_text = by_stage(runs, probe, lambda r: si(r.youngs_modulus_pa, "Pa")
+                      if is_number(r.youngs_modulus_pa) else None)
+    e = mine.youngs_modulus_pa if mine else None
+    if e_text is None and is_number(beads.get("youngs_modulus_pa")):
+        e, e_text = beads["youngs_modulus_pa"], si(beads["youngs_modulus_pa"], "Pa")
+    if e_text is not None:
+        if is_number(e_real) and is_number(e) and e > 0:
+            one = ";" not in e_text
+            e_text += (f" (real {si(e_real, 'Pa')}, softened {e_real / e:,.0f} ×)" if one else
+                       f"; real {si(e_real, 'Pa')}: the probe's softened {e_real / e:,.0f} ×")
+        elif is_number(e_real):  # several moduli, and no probe to name: the real one apart
+            e_text += f"; real {si(e_real, 'Pa')}"
+        rows.append(Row("Young's modulus E of the beads", e_text, PAPER_E,
                         why="contact overlaps scale as E^(-2/3) (Hertz); the displacement "
                             "per gentle tap does not (docs/aging-analysis.md)"))
-    if is_number(vib.get("cycles")):
-        text = f"{vib['cycles']} at {si(vib.get('frequency_hz'), 'Hz')}"
+
+    def dt_of(r: StageRun) -> str | None:
+        if not is_number(r.timestep_s):
+            return None
+        text = si(r.timestep_s, "s")
+        extra = [f"{r.steps_per_period:,} per period"] if r.steps_per_period else []
+        if is_number(r.rayleigh_time_s):
+            extra.append(f"{r.timestep_s / r.rayleigh_time_s:.2g} of the Rayleigh time "
+                         f"{si(r.rayleigh_time_s, 's')}")
+        return text + (f" ({'; '.join(extra)})" if extra else "")
+
+    dt_text = by_stage(runs, probe, dt_of)
+    if dt_text is not None:
+        t_real = beads.get("rayleigh_time_real_s")
+        rows.append(Row("DEM time step", dt_text, f"the glass beads' Rayleigh time: "
+                        f"{si(t_real, 's')}" if is_number(t_real) else "",
+                        why="a whole fraction of the vibration period, at most dt_fraction "
+                            "of the Rayleigh time at the stage's modulus (t_R ~ E^(-1/2))"))
+    cycles = by_stage(runs, probe, lambda r: str(r.cycles) if r.cycles else None)
+    if cycles is None and is_number(vib.get("cycles")):
+        cycles = str(vib["cycles"])
+    if cycles is not None:
+        text = f"{cycles}{';' if ';' in cycles else ''} at {si(vib.get('frequency_hz'), 'Hz')}"
         if vib.get("waveform"):
             text += f", {vib['waveform']} wave"
             if vib["waveform"] == "square" and vib.get("harmonics") == 1:
@@ -306,6 +348,25 @@ def condition_rows(src: Sources, stage: str | None) -> list[Row]:
             elif vib["waveform"] == "square" and is_number(vib.get("harmonics")):
                 text += f" of {vib['harmonics']} odd harmonics"
         rows.append(Row("vibration cycles per tap", text, PAPER_CYCLES))
+    return rows
+
+
+def condition_rows(src: Sources, stage: str | None,
+                   gentle: Sequence[Mapping[str, Any]] = ()) -> list[Row]:
+    """Gamma of the gentle and strong taps, and the run's scaling against the experiment.
+
+    ``gentle`` are the probing taps (their ``stage_index`` tells the probe among several
+    stages of its kind). The rows that depend on the stage show the probe's value, and
+    the other stages' where they differ (:func:`stage_rows`).
+    """
+    scene = src.params.get("scene") if isinstance(src.params.get("scene"), Mapping) else {}
+    beads, cell = (scene.get(k) or {} for k in ("beads", "cell"))
+    runs = stage_runs(src.params)
+    probe = probe_index(runs, stage, gentle)
+    stages = src.params.get("stages")
+    entry = (stages[probe] if probe is not None and isinstance(stages, list)
+             and isinstance(stages[probe], Mapping) else {})
+    rows = [*_gamma_rows(src, stage, entry), *stage_rows(src, runs, probe)]
     d = beads.get("diameter_m")
     lx, ly, h = cell.get("window_x_m"), cell.get("window_y_m"), cell.get("fill_height_m")
     if is_number(lx) and is_number(ly):
@@ -380,7 +441,7 @@ def run_headline(src: Sources) -> list[RowGroup]:
     if reset is not None:
         result.append(reset)
     groups = [RowGroup("This run against the paper", result)]
-    conditions = condition_rows(src, stage)
+    conditions = condition_rows(src, stage, gentle)
     if conditions:
         groups.append(RowGroup("Conditions and scaling", conditions))
     controls = control_rows(src, stage, gentle)
