@@ -89,9 +89,11 @@ def register(subparsers) -> None:
                         "snapshots are used and a warning names the incomplete one)")
     p.add_argument("--no-check", action="store_true",
                    help="report failed data checks (history not perpendicular to the normal "
-                        "force, F_n unlike k_n delta of the material given, k_t |history| above "
-                        "mu F_n, contacts sliding at another friction) as warnings instead of "
-                        "errors")
+                        "force; contacts at rest whose F_n is not k_n delta of the material "
+                        "given; the spring k_t |history| on the wrong side of the cap mu F_n "
+                        "that LIGGGHTS applied; contacts sliding at another friction) as "
+                        "warnings instead of errors. The checks refuse only what the data "
+                        "prove: the normal dashpot of a moving pack is no error")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object with the files, the warnings and a list of "
                         "snapshots instead of a table")

@@ -2,18 +2,53 @@
 
 The fraction of contacts at the Coulomb limit rests on three assumptions: the first three
 ``history`` values are the tangential spring displacement of ``tangential history``, the
-material (E, nu, mu) is the run's, and R* is right. Each one, when wrong, leaves a mark in
-the data that these checks look for (LIGGGHTS 3.8 ``tangential_model_history.h``):
+material (E, nu, mu) is the run's, and R* is right. Each check below refuses only what the
+data prove wrong. What LIGGGHTS' own contact model adds to the Hertz spring is not a wrong
+material: the normal dashpot (any restitution below 1, and beads pushed apart as they grow
+under ``fix adapt`` feel it on every contact), and cohesion where a model has it. What a
+snapshot holds, from LIGGGHTS 3.8 (``normal_model_hertz.h``, ``tangential_model_history.h``,
+``compute_pair_gran_local.cpp``):
 
-- the spring displacement is projected onto the tangent plane at every step, so it is
-  perpendicular to the normal force (:func:`check_history`);
-- the normal force is the Hertz spring k_n delta plus a dashpot, so its median over the
-  contacts is k_n delta to a few percent even in a moving pack (:func:`check_spring`);
-- the spring is truncated to mu |F_n|, so k_t |history| <= mu |F_n| on every contact whose
-  normal force is elastic (:func:`check_spring`); the dump recomputes F_n at the end of the
-  step, so a contact whose dashpot changes within the step may exceed it;
-- the reported tangential force is the spring -k_t history plus a dashpot, mostly along
-  -history, and exactly mu |F_n| on a sliding contact (:func:`check_spring`).
+- F_n = k_n delta - gamma_n v_n, the Hertz spring k_n = 4/3 Y* sqrt(R* delta) less a dashpot
+  on the normal relative velocity (v_n > 0 when the beads separate), which the dump does
+  not hold. In a moving pack the ratio |F_n| / (k_n delta) is therefore anything (0.68-0.72
+  in the median of the damped, growing golden pack, where the dashpot even pulls some
+  contacts together), and proves nothing by itself.
+- The compute writes the forces of an evaluation of its own (the history is not updated in
+  it), and in that evaluation the spring is capped at mu |F_n| *of the F_n it writes*: a
+  contact with k_t |history| > mu |F_n| is written with |F_t| = mu |F_n| exactly and F_t
+  along -history ("capped"); every other contact has k_t |history| <= mu |F_n|. Both hold
+  whatever the dashpot, the growth or the history's past, and the capped contacts are known
+  without the material (their |F_t| / |F_n| is mu to the dump's 6 digits).
+- The spring displacement is projected onto the tangent plane at every step, so it is
+  perpendicular to the normal force.
+
+The checks:
+
+- :func:`check_history`: the history is perpendicular to the normal force.
+- :func:`check_spring`, the tangential cap. With k_t computed from the material given equal
+  to s times the run's, the capped contacts have k_t |history| / (mu |F_n|) >= s and the
+  others <= s, so the data bound s from both sides; s = 1 outside those bounds proves E, nu
+  or mu wrong (too stiff: uncapped contacts above the cap; too soft: capped contacts below
+  it). The bounds are used only in a snapshot with at least :data:`SLIDING_MIN` capped
+  contacts: they show that the cap is mu |F_n| of the force written (with a cohesion model
+  that leaves it out of the cap, none are). A share :data:`CAP_ALLOWED` of contacts may fall
+  on the wrong side: a dump written by ``run 0`` right after a ``fix adapt`` step shows a
+  few contacts across the periodic boundary that LIGGGHTS' last step did not see, with a
+  history and a force that do not fit (2 % of the contacts of tests/data/contacts
+  ``poly.in`` state 2, 3 % in a 150-bead variant of ``damped.in`` adapting every 100
+  steps), where a wrong modulus puts most of them there (an E 10x too high: 96-99 % of the
+  uncapped contacts of the damped golden pack).
+- :func:`check_spring`, the normal spring at rest. A contact at rest (v_n = 0) has
+  F_n = k_n delta exactly, so over the contacts at rest |F_n| / (k_n delta) is one value, the
+  run's Y* over the one given. Contacts sharing one value to :data:`REST_WIDTH` are taken as
+  at rest when they are at least :data:`REST_SHARE` of the snapshot: in a moving pack the
+  dashpot spreads the values (at most 4 of ~200 contacts of the damped golden pack share one
+  within 1e-3 while it grows; 101 of 249 once it has settled), cohesion spreads them at rest
+  too. A value off 1 by more than :data:`NORMAL_TOLERANCE` proves E or nu wrong.
+- :func:`check_spring`, the tangential force: it is the spring -k_t history plus a dashpot,
+  so it runs along -history on most contacts, and contacts that slide share |F_t| / |F_n| =
+  mu exactly (a friction other than the one given is proven when many share another value).
 
 Each function returns a list of problems (empty when all is well), each naming the file,
 snapshot, line and field of the worst contact.
@@ -27,16 +62,33 @@ from taplab.workflow.dump_text import Snapshot
 
 #: |cos| between the history and the normal force above which a contact fails the check.
 PERPENDICULAR = 0.01
-#: Share of contacts allowed to fail a check (rounding of dumps written with %g).
+#: Share of contacts allowed to fail the history check (rounding of dumps written with %g).
 ALLOWED = 0.01
-#: Mobilisation above 1 allowed for rounding (dumps at 6 digits, the normal dashpot).
+#: Mobilisation beyond the cap allowed for rounding (dumps at 6 digits).
 MOBILISATION_SLACK = 2e-3
-#: Largest factor between the median |F_n| / (k_n delta) and 1 (the dashpot of a moving
-#: pack moves it by a few %, a wrong Young's modulus by as much as the modulus is off).
-NORMAL_SLACK = 1.2
+#: Share of contacts (and at least :data:`CAP_MIN_OUTLIERS`) allowed on the wrong side of
+#: the cap: 2 % were seen in a ``run 0`` dump after a fix adapt step (module docstring).
+CAP_ALLOWED = 0.10
+#: Contacts on the wrong side of the cap always allowed, in a small snapshot.
+CAP_MIN_OUTLIERS = 2
+#: |F_t| / (mu |F_n|) within this of 1, with F_t along -history, is a capped contact (the
+#: ratio of two vectors written with 6 digits is good to ~1e-5).
+CAP_WIDTH = 3e-5
+#: 1 - cos between F_t and -history below which they are parallel (rounding: ~1e-10).
+PARALLEL = 1e-6
+#: Relative width within which contacts at rest share |F_n| / (k_n delta).
+REST_WIDTH = 1e-3
+#: Share of the contacts (and at least :data:`REST_MIN`) that must share one value of
+#: |F_n| / (k_n delta) for it to count as the contacts at rest.
+REST_SHARE = 0.2
+#: See :data:`REST_SHARE`.
+REST_MIN = 10
+#: Largest |value - 1| of the contacts at rest accepted (1.0001 on both settled golden packs).
+NORMAL_TOLERANCE = 0.01
 #: Contacts sharing one |F_t|/|F_n| within this relative width count as sliding together.
 SLIDING_WIDTH = 3e-5
-#: ... when there are at least this many of them (and 1 % of the spring-only contacts).
+#: ... when there are at least this many of them (and 1 % of the spring-only contacts); as
+#: many capped contacts are needed for the cap bounds.
 SLIDING_MIN = 5
 
 
@@ -89,62 +141,38 @@ def check_spring(snap: Snapshot, material: Material, r_eff: np.ndarray, slack: f
     slack
         Extra relative allowance on the stiffnesses (an estimated R* is high by up to twice
         this).
+
+    Returns
+    -------
+    list of str
+        The problems found (module docstring), empty when the data agree with the material.
     """
     c = snap.columns
     if "force_normal" not in c or "overlap" not in c or not len(snap):
         return []
-    problems = []
     overlap = np.asarray(c["overlap"], float)
     kn, kt = material.stiffness(overlap, r_eff)
     fn = np.linalg.norm(np.asarray(c["force_normal"], float), axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         q = fn / (kn * overlap)
-    use = np.isfinite(q) & (overlap > 0)
-    if use.sum() >= 5:
-        seen = float(np.median(q[use]))
-        if not 1 / NORMAL_SLACK < seen < NORMAL_SLACK:
-            k = int(np.flatnonzero(use)[0])
-            problems.append(
-                f"{snap.where(k, 'force_normal')}: |F_n| is {seen:.3g} times k_n delta "
-                f"(median of {int(use.sum())} contacts; Hertz: k_n = 4/3 Y* sqrt(R* delta), "
-                "plus a dashpot): --youngs-modulus or --poisson are not the run's, or the "
-                "columns are not what the keywords say")
-            return problems
-    if "history" not in c:
+    problems = _check_rest(snap, material, np.where(overlap > 0, q, np.nan), slack)
+    if "history" not in c or "force_tangential" not in c:
         return problems
-    h = np.asarray(c["history"][:, :3], float)
-    hu, hn = _unit(h)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mob = kt * hn / (material.friction * fn)
-    # the dump recomputes F_n with the end-of-step velocities, the spring was truncated with
-    # the half-step ones: only contacts whose F_n is elastic within 1 % bound the spring
-    elastic = use & (np.abs(q - 1.0) < 0.01)
-    over = elastic & (mob > 1.0 + MOBILISATION_SLACK + 2.0 * slack)
-    gross = elastic & ~(mob <= 1.1 + 2.0 * slack)  # no rounding reaches this, nor does NaN
-    if gross.any() or not _few(over, int(elastic.sum())):
-        worst = np.where(gross | over, np.nan_to_num(mob, nan=np.inf), -1.0)
-        k = int(np.argmax(worst))
-        problems.append(
-            f"{snap.where(k, 'history')}: k_t |history| is {mob[k]:.4g} mu |F_n| on this line "
-            f"and above mu |F_n| on {int(over.sum())} of {int(elastic.sum())} contacts at rest,"
-            " but LIGGGHTS truncates the spring at mu |F_n|: --friction (or --poisson) is not "
-            "the run's, or the history columns are not the tangential spring")
-    if "force_tangential" not in c:
-        return problems
+    hu, hn = _unit(np.asarray(c["history"][:, :3], float))
     tu, ft = _unit(np.asarray(c["force_tangential"], float))
     both = (ft > 0) & (hn > 0)
-    if both.sum() < 20:
-        return problems
     cos = -np.sum(tu * hu, 1)
-    along = both & (cos > 0.5)
-    if along.sum() < 0.25 * both.sum():
-        k = int(np.flatnonzero(both)[0])
-        problems.append(
-            f"{snap.where(k, 'history')}: the tangential force is along -history on only "
-            f"{int(along.sum())} of {int(both.sum())} contacts (F_t = -k_t history + a "
-            "dashpot): the history columns are not the tangential spring")
-        return problems
-    spring = both & (cos > 1 - 1e-6) & (fn > 0)
+    if both.sum() >= 20:
+        along = both & (cos > 0.5)
+        if along.sum() < 0.25 * both.sum():
+            k = int(np.flatnonzero(both)[0])
+            problems.append(
+                f"{snap.where(k, 'history')}: the tangential force is along -history on only "
+                f"{int(along.sum())} of {int(both.sum())} contacts (F_t = -k_t history + a "
+                "dashpot): the history columns are not the tangential spring")
+            return problems
+    problems += _check_cap(snap, material, kt * hn, fn, ft, both & (cos > 1 - PARALLEL), slack)
+    spring = both & (cos > 1 - PARALLEL) & (fn > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = ft / fn
     mu_seen = _sliding_friction(ratio[spring])
@@ -157,12 +185,91 @@ def check_spring(snap: Snapshot, material: Material, r_eff: np.ndarray, slack: f
     return problems
 
 
+def _check_rest(snap: Snapshot, material: Material, q: np.ndarray, slack: float) -> list[str]:
+    """The contacts at rest, if the snapshot shows them, against the Hertz spring given."""
+    use = np.flatnonzero(np.isfinite(q) & (q > 0))
+    need = max(REST_MIN, int(np.ceil(REST_SHARE * len(use))))
+    if len(use) < need:
+        return []
+    value, members = _largest_group(q[use], REST_WIDTH)
+    # an estimated R* (high by up to 2 slack) puts |F_n| / (k_n delta) low by up to slack
+    if len(members) < need or abs(value - 1.0) <= NORMAL_TOLERANCE + slack:
+        return []
+    k = int(use[members[0]])
+    return [f"{snap.where(k, 'force_normal')}: {len(members)} of {len(use)} contacts share "
+            f"|F_n| = {value:.4g} k_n delta (within {REST_WIDTH:g}): they are at rest, where "
+            "LIGGGHTS' normal force is the Hertz spring alone (k_n = 4/3 Y* sqrt(R* delta), "
+            "Y* = E / (2 (1 - nu^2)); the dashpot acts only on moving contacts and spreads "
+            f"the ratio), so the run's Y* is {value:.4g} times the one given: "
+            "--youngs-modulus or --poisson are not the run's (at --poisson "
+            f"{material.poisson_ratio:g} its E is {value * material.youngs_modulus:.4g} Pa), "
+            "or the columns are not what the keywords say"]
+
+
+def _check_cap(snap: Snapshot, material: Material, spring: np.ndarray, fn: np.ndarray,
+               ft: np.ndarray, parallel: np.ndarray, slack: float) -> list[str]:
+    """The spring k_t |history| against the cap mu |F_n| that LIGGGHTS applied (docstring)."""
+    mu = material.friction
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mob = spring / (mu * fn)
+        share = ft / (mu * fn)
+    ok = np.isfinite(mob) & (fn > 0)
+    capped = ok & parallel & (np.abs(share - 1.0) <= CAP_WIDTH)
+    n_capped = int(capped.sum())
+    if n_capped < SLIDING_MIN:
+        return []
+    free = ok & ~capped
+    problems = []
+    tail = ("(k_t = 8 G* sqrt(R* delta), G* = E / (4 (2 - nu) (1 + nu))): --youngs-modulus or "
+            "--poisson (or --friction) is not the run's, or the history columns are not the "
+            "tangential spring")
+    over = free & (mob > (1.0 + MOBILISATION_SLACK) * (1.0 + 2.0 * slack))
+    if over.sum() > _outliers(int(free.sum())):
+        k = int(np.argmax(np.where(over, mob, -np.inf)))
+        low = float(np.quantile(mob[free], 1.0 - CAP_ALLOWED))
+        problems.append(
+            f"{snap.where(k, 'history')}: k_t |history| is above mu |F_n| on {int(over.sum())}"
+            f" of {int(free.sum())} contacts written with |F_t| below mu |F_n| ({mob[k]:.4g} "
+            f"mu |F_n| on this line), but LIGGGHTS caps the spring at mu |F_n| of the force "
+            f"it writes, as its {n_capped} contacts at |F_t| = mu |F_n| show: the k_t of the "
+            f"material given is at least {low:.3g} times the run's " + tail)
+    under = capped & (mob < 1.0 - MOBILISATION_SLACK)
+    if under.sum() > _outliers(n_capped):
+        k = int(np.argmin(np.where(under, mob, np.inf)))
+        high = float(np.quantile(mob[capped], CAP_ALLOWED))
+        problems.append(
+            f"{snap.where(k, 'history')}: k_t |history| is below mu |F_n| on {int(under.sum())}"
+            f" of the {n_capped} contacts written with |F_t| = mu |F_n| ({mob[k]:.4g} mu |F_n| "
+            "on this line), but LIGGGHTS writes |F_t| = mu |F_n| only where the spring exceeds "
+            f"the cap: the k_t of the material given is at most {high:.3g} times the run's "
+            + tail)
+    return problems
+
+
+def _outliers(n: int) -> int:
+    return max(CAP_MIN_OUTLIERS, int(CAP_ALLOWED * n))
+
+
+def _windows(values: np.ndarray, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted values and, for each, how many sorted values lie within ``width`` above it."""
+    r = np.sort(values)
+    return r, np.searchsorted(r, r * (1 + width), side="right") - np.arange(len(r))
+
+
+def _largest_group(values: np.ndarray, width: float) -> tuple[float, np.ndarray]:
+    """The median of the largest group of positive values within ``width`` (relative) of
+    each other, and the indices of its members into ``values``."""
+    order = np.argsort(values, kind="stable")
+    r, count = _windows(values, width)
+    k = int(np.argmax(count))
+    return float(np.median(r[k:k + count[k]])), order[k:k + count[k]]
+
+
 def _sliding_friction(ratio: np.ndarray) -> list[float]:
     """Values of |F_t|/|F_n| shared by many contacts to the dump's precision (sliding ones)."""
-    r = np.sort(ratio[np.isfinite(ratio) & (ratio > 0)])
+    r, count = _windows(ratio[np.isfinite(ratio) & (ratio > 0)], SLIDING_WIDTH)
     if len(r) < SLIDING_MIN:
         return []
-    count = np.searchsorted(r, r * (1 + SLIDING_WIDTH), side="right") - np.arange(len(r))
     need = max(SLIDING_MIN, int(0.01 * len(r)))
     found: list[float] = []
     for k in np.argsort(-count, kind="stable"):

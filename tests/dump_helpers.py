@@ -57,3 +57,13 @@ def cut(src: Path, dst: Path, drop: int) -> Path:
     raw = b"".join(line.encode() for line in read_lines(src))
     dst.write_bytes(raw[: len(raw) - drop])
     return dst
+
+
+def snapshots(src: Path, dst: Path, keep) -> Path:
+    """Keep the snapshots whose index (0-based) is in ``keep``, in the file's order."""
+    lines = read_lines(src)
+    starts = [k for k, line in enumerate(lines) if line.startswith("ITEM: TIMESTEP")]
+    ends = [*starts[1:], len(lines)]
+    spans = enumerate(zip(starts, ends, strict=True))
+    dst.write_text("".join("".join(lines[a:b]) for i, (a, b) in spans if i in keep))
+    return dst

@@ -201,7 +201,9 @@ def test_7_history_that_absorbed_other_columns_is_refused(capsys):
 
 
 def test_7_wrong_material_is_refused(capsys):
-    for flag, value, what in (("--youngs-modulus", "2e7", "times k_n delta"),
+    # poly.in's first state moves: E twice the run's is caught by the spring cap
+    for flag, value, what in (("--youngs-modulus", "2e7",
+                               "the k_t of the material given is at least 2 times the run's"),
                               ("--friction", "0.4", "slide at |F_t| / |F_n| = 0.5"),
                               ("--friction", "0.6", "not at --friction 0.6")):
         args = dict(zip(MAT[::2], MAT[1::2], strict=True))

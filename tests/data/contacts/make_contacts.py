@@ -2,7 +2,8 @@
 
     .venv/bin/python tests/data/contacts/make_contacts.py [--liggghts liggghts]
 
-Runs ``poly.in`` and ``clumps.in`` (README.md says what they model; about 20 s on one core)
+Runs ``poly.in``, ``clumps.in`` and ``damped.in`` (README.md says what they model; about
+25 s on one core)
 in a temporary folder and copies the dumps that the tests use here, the large ones gzipped
 without a time stamp so that a rerun on the same build gives the same bytes. Run it only
 when a change of the decks is intended, then read ``git diff --stat tests/data/contacts``.
@@ -27,6 +28,8 @@ KEEP = {
     "clumps.in": (("clumps_pairs.dump", "clumps_pairs.dump"),
                   ("clumps_walls.dump", "clumps_walls.dump"),
                   ("clumps_atoms.dump", "clumps_atoms.dump")),
+    "damped.in": (("damped_pairs.dump", "damped_pairs.dump.gz"),
+                  ("damped_atoms.dump", "damped_atoms.dump.gz")),
 }
 
 
