@@ -420,7 +420,7 @@ def test_a_probe_pooled_over_packs_sees_the_union_of_their_beads(tmp_path):
 
 def test_a_replica_sets_pooled_probe_is_the_pool_of_its_passing_packs(tmp_path):
     from taplab.analysis.pipeline.fit import aging_block
-    from taplab.analysis.pipeline.fit_replicas import pooled_probe
+    from taplab.analysis.pipeline.pack_set import pooled_probe
 
     dirs = [_aging_member(tmp_path / f"replica={k}", n_pre=5, c=(8e-9 * k) ** 2, seed=k)
             for k in (1, 2)]

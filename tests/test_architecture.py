@@ -48,6 +48,7 @@ H5_OPENERS = {
     "workflow/ingest.py": "writes a segment's states.h5",
     "workflow/runner.py": "reads the prepared pack's bead volume from its segment",
     "analysis/pipeline/model.py": "writes `taplab model --h5 FILE`, the model's own file",
+    "workflow/ledger.py": "writes and reads a ledger record's arrays (not a run directory)",
 }
 
 MAX_LINES = 500

@@ -16,7 +16,7 @@ from taplab.analysis.controls import (
     rest_block,
 )
 from taplab.analysis.lid_layer import NO_OVERBURDEN, LoadedLayer
-from taplab.analysis.pipeline.fit_replicas import passing
+from taplab.analysis.pipeline.pack_set import passing
 from taplab.analysis.pipeline.readers import loaded_layer
 from taplab.workflow import store
 from taplab.workflow.rundata import RunData

@@ -31,6 +31,7 @@ COMMANDS: tuple[str, ...] = (
     "taplab.analysis.cmd_fit",
     "taplab.analysis.cmd_render",
     "taplab.analysis.cmd_report",
+    "taplab.analysis.cmd_campaign",
 )
 
 

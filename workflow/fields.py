@@ -132,6 +132,10 @@ def coerce(path: str, value: Any, tp: Any, meta: Mapping[str, Any], source: str 
         return value
     if tp is Any:
         return value
+    if tp is dict:
+        if not isinstance(value, Mapping):
+            raise InputError(path, value, "a table", source)
+        return dict(value)
     raise TypeError(f"unsupported field type {tp!r} at {path}")  # pragma: no cover
 
 

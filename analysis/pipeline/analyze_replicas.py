@@ -15,7 +15,7 @@ from pathlib import Path
 from taplab.analysis import replica_stats as rs
 from taplab.analysis.pipeline.analyze import AnalyzeOptions, analyze_each
 from taplab.analysis.pipeline.fit import fmt
-from taplab.analysis.pipeline.replica_data import read_run
+from taplab.analysis.pipeline.packs import read_pack
 from taplab.workflow import replicas, sweeps
 from taplab.workflow.errors import InputError, TaplabError
 
@@ -42,7 +42,7 @@ def analyze_replica_set(root: str | Path, options: AnalyzeOptions | None = None,
     F = []
     for d in dirs:
         try:
-            F.append(read_run(d).F_avg)
+            F.append(read_pack(d).F_avg)
         except TaplabError:
             F.append(None)
     s = rs.spread(F)

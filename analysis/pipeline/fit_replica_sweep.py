@@ -24,7 +24,7 @@ from taplab.analysis.figures import fit as fit_figures
 from taplab.analysis.pipeline.fit import FIT_JSON, FitOptions, fmt
 from taplab.analysis.pipeline.fit_replicas import fit_replica_set, pm
 from taplab.analysis.pipeline.fit_sweep import describe_sweep
-from taplab.analysis.pipeline.replica_data import read_run
+from taplab.analysis.pipeline.packs import read_pack
 from taplab.workflow import replicas, store, sweeps
 from taplab.workflow.errors import InputError, TaplabError
 
@@ -175,7 +175,7 @@ def _mean_compaction(member: Path, label: str) -> dict[str, Any] | None:
     runs = []
     for d in replicas.runs(member):
         try:
-            runs.append(read_run(d))
+            runs.append(read_pack(d))
         except TaplabError:
             continue
     runs = [r for r in runs if r.phi.size]

@@ -35,30 +35,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-from taplab.analysis import aging
-from taplab.analysis import replica_stats as rs
-from taplab.analysis.figures import replicas as figs
-from taplab.analysis.pipeline.fit import (
-    FIT_JSON,
-    FitOptions,
-    aging_block,
-    describe,
-    fit_and_analyse,
-    fmt,
-)
-from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, tau_at
-from taplab.analysis.pipeline.replica_data import (
-    SCALARS,
-    ReplicaRun,
-    fit_values,
-    member_row,
-    read_run,
-)
+from taplab.analysis.pipeline import pack_set
+from taplab.analysis.pipeline.fit import FIT_JSON, FitOptions, describe, fit_and_analyse, fmt
+from taplab.analysis.pipeline.pack_set import FIGURES, figures, pm, summarise
+from taplab.analysis.pipeline.packs import SCALARS, read_pack, unreadable, with_fit
 from taplab.workflow import replicas, store
 from taplab.workflow.errors import InputError, TaplabError
 
-FIGURES = ("replicas_yield_fraction.png", "replicas_fit_tau_tw.png", "replicas_compaction.png")
+__all__ = ["FIGURES", "describe_replica_set", "fit_replica_set", "pm"]
 
 
 def fit_replica_set(root: str | Path, options: FitOptions | None = None,
@@ -102,132 +86,43 @@ def fit_replica_set(root: str | Path, options: FitOptions | None = None,
         raise InputError("RUN", str(root), "a replica set with at least one replica run "
                          "(taplab run P --replicas N --out SET)")
     one = dataclasses.replace(opts, compare=())
-    runs: list[ReplicaRun] = []
-    rows, fits, not_fitted = [], [], []
-    analyses: dict[Path, aging.AgingResult] = {}
+    packs = []
     for d in dirs:
         k = replicas.replica_of(d) or 0
         say(f"== {d}")
-        run = fit = message = None
         try:
-            run = read_run(d, opts.stage)
-            runs.append(run)
-            fit, analyses[d] = fit_and_analyse(d, one)
+            pack = read_pack(d, opts.stage)
+        except TaplabError as exc:
+            say(f"  not fitted: {exc}")
+            packs.append(unreadable(k, d.name, str(exc), d))
+            continue
+        try:
+            fit, res = fit_and_analyse(d, one)
         except TaplabError as exc:
             # one replica too short (or not run yet) must not hide the others' results
-            message = str(exc)
             say(f"  not fitted: {exc}")
-            not_fitted.append({"replica": k, "dir": d.name, "message": message})
-        else:
-            for line in describe(fit):
-                say(line)
-        fits.append(fit)
-        rows.append(member_row(run, fit, k, d.name, seeds.get(k), message))
-    out = aggregate(rows, runs, fits)
-    passed = [d for d, r in zip(dirs, rows, strict=True) if r.get("controls_passed") is True]
-    out["pooled_probe"] = pooled_probe([d.name for d in passed], [analyses[d] for d in passed])
+            packs.append(with_fit(pack, None, None, str(exc), seeds.get(k)))
+            continue
+        for line in describe(fit):
+            say(line)
+        packs.append(with_fit(pack, fit, res, None, seeds.get(k)))
+    out = summarise(packs)
+    not_fitted = [{"replica": p.replica, "dir": p.label, "message": p.message}
+                  for p in packs if p.fit is None]
+    fits = [p.fit for p in packs]
     if not out["F_n"] and not any(f is not None for f in fits):
         raise InputError("RUN", str(root), "a replica set whose replicas were analysed "
                          "(taplab analyze SET) or can be fitted; none could: "
                          + (not_fitted[0]["message"] if not_fitted else "no yield fraction"))
+    runs = [p for p in packs if p.read]
     out = {"replica_set": str(root), "protocol": manifest.get("protocol"),
            "replicas": len(dirs), "replicas_planned": manifest.get("replicas"),
-           "stage": _common([r.stage for r in runs]), **out, "not_fitted": not_fitted,
+           "stage": pack_set.common([r.stage for r in runs]), **out, "not_fitted": not_fitted,
            "notes": [n for r in runs for n in r.notes]}
     out["figures"] = [] if not opts.figures else [
         str(p.relative_to(root)) for p in figures(root / "figures", runs, fits, out)]
     store.write_json_atomic(root / FIT_JSON, out)
     return store.jsonable(out)
-
-
-def pooled_probe(names: list[str], results: list[aging.AgingResult]) -> dict[str, Any]:
-    """One speckle probe over the given packs' analyses (:func:`taplab.analysis.aging.pool`).
-
-    The set's ``pooled_probe``: the packs that passed every control seen as one probe of
-    their beads together, which a single small window's probe is not (its tau(t_w) grows in
-    bursts; docs/results.md, 2026-12-17 evening). ``alpha``, ``beta``, ``beta_by_decade``
-    and ``tau`` as for one run, with the packs pooled (``replicas``, from ``names``) and the
-    probe's beads (``n_particles``); with fewer than two packs, only a ``message``.
-    """
-    if len(results) < 2:
-        return {"replicas": names, "message": "fewer than two packs pass every control: "
-                "nothing pooled"}
-    try:
-        pooled = aging.pool(results)
-    except TaplabError as exc:  # no pair of states in common
-        return {"replicas": names, "message": f"not pooled: {exc}"}
-    return {"replicas": names, "n_particles": int(pooled.n_particles.max()),
-            **aging_block(pooled)}
-
-
-def aggregate(rows: list[dict[str, Any]], runs: list[ReplicaRun],
-              fits: list[dict[str, Any] | None]) -> dict[str, Any]:
-    """The pack-to-pack part of a set's ``fit.json`` from its replicas' rows and fits.
-
-    Parameters
-    ----------
-    rows
-        :func:`~taplab.analysis.pipeline.replica_data.member_row` of every replica.
-    runs
-        The replicas whose run could be read (their F per tap).
-    fits
-        Every replica's fit (``None`` where it failed), in the order of ``rows``.
-    """
-    F = rs.curve_spread([r.F_t_w for r in runs], [r.F for r in runs])
-    out: dict[str, Any] = {"members": rows, "F_t_w": F.x.tolist(), "F_mean": F.mean.tolist(),
-                           "F_sem": F.sem.tolist(), "F_n": F.n.tolist()}
-    values: dict[str, list] = {name: [r[name] for r in rows] for name, _ in SCALARS}
-    out.update(rs.summarise(values))
-    tau = tau_common([fit_values(f)["tau"] for f in fits if f is not None])
-    out["tau_t_w"] = tau.x.tolist()
-    out["tau_mean"] = tau.mean.tolist()
-    out["tau_sem"] = tau.sem.tolist()
-    out["tau_n"] = tau.n.tolist()
-    out.update(tau_at_keys(rows))
-    values.update({f"tau_at_tw[{t}]": [r["tau_at_tw"][str(t)] for r in rows]
-                   for t in TW_COMPARE})
-    out["missing"] = rs.missing(values)
-    out["passing"] = passing(rows)
-    return out
-
-
-def passing(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """Means and pack-to-pack errors over the replicas that passed every control.
-
-    A pack that failed a control (``controls_passed`` false) or could not be checked
-    (``None``) is left out and named: its exponents measure more than the taps.
-    """
-    ok = [r for r in rows if r.get("controls_passed") is True]
-    out: dict[str, Any] = {
-        "replicas": [r["replica"] for r in ok],
-        "failed": [r["replica"] for r in rows if r.get("controls_passed") is False],
-        "unchecked": [r["replica"] for r in rows if r.get("controls_passed") is None]}
-    out.update(rs.summarise({name: [r[name] for r in ok] for name, _ in SCALARS}))
-    out.update(tau_at_keys(ok))
-    return out
-
-
-def tau_at_keys(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """``tau_at_tw_mean``, ``_sem``, ``_n`` over ``rows``, keyed by t_w ("10", "100")."""
-    at = {str(t): rs.spread([r["tau_at_tw"][str(t)] for r in rows]) for t in TW_COMPARE}
-    return {f"tau_at_tw_{part}": {t: getattr(s, part) for t, s in at.items()}
-            for part in ("mean", "sem", "n")}
-
-
-def tau_common(tables: list[dict[str, Any]]) -> rs.CurveSpread:
-    """Mean and sem of tau over packs at every t_w > 0 that any pack measured.
-
-    Each pack's tau(t_w) is interpolated log-log at those t_w
-    (:func:`~taplab.analysis.pipeline.fit_sweep.tau_at`: none outside its own range), so a
-    t_w where one pack's fit failed still gets that pack's interpolated value.
-    """
-    grid = sorted({float(t) for tab in tables for t, v in zip(tab.get("t_w", []),
-                                                              tab.get("tau", []), strict=False)
-                   if t > 0 and v is not None and np.isfinite(v) and v > 0})
-    xs = [np.asarray(grid, float)] * len(tables)
-    ys = [np.asarray([np.nan if (v := tau_at(tab, t)) is None else v for t in grid], float)
-          for tab in tables]
-    return rs.curve_spread(xs, ys)
 
 
 def describe_replica_set(out: dict[str, Any]) -> list[str]:
@@ -260,45 +155,3 @@ def describe_replica_set(out: dict[str, Any]) -> list[str]:
         lines.append("  replicas without a value (left out): " + ", ".join(
             f"{k} {v}" for k, v in out["missing"].items()))
     return lines
-
-
-def pm(out: dict[str, Any], name: str, key: str | None = None) -> str:
-    """``mean ± sem (n packs)`` of quantity ``name`` of a set's fit.json, as text."""
-    mean, sem, n = (out[f"{name}_{p}"] for p in ("mean", "sem", "n"))
-    if key is not None:
-        mean, sem, n = mean[key], sem[key], n[key]
-    if mean is None:
-        return "n/a"
-    return f"{fmt(mean, 4)} ± {fmt(sem, 2)} ({n} packs)" if sem is not None \
-        else f"{fmt(mean, 4)} (1 pack)"
-
-
-def figures(fig_dir: Path, runs: list[ReplicaRun], fits: list[dict[str, Any] | None],
-            out: dict[str, Any]) -> list[Path]:
-    """F(t_w), tau(t_w) and phi(n) of the set, with pack-to-pack bands; the paths written."""
-    fig_dir.mkdir(parents=True, exist_ok=True)
-    written = []
-    F = rs.curve_spread([r.F_t_w for r in runs], [r.F for r in runs])
-    written.append(figs.yield_fraction(
-        [(f"replica {r.replica}", r.F_t_w, r.F) for r in runs], F, fig_dir / FIGURES[0],
-        title=f"{len(runs)} packs, probing stage {out.get('stage')!r}"))
-    packs = [(f"replica {r['replica']}", np.asarray(v["t_w"], float),
-              np.asarray(v["tau"], float))
-             for r, f in zip(out["members"], fits, strict=True) if f is not None
-             for v in [fit_values(f)["tau"]] if v.get("t_w")]
-    tabs = [fit_values(f)["tau"] for f in fits if f is not None]
-    written.append(figs.tau_vs_tw([("DEM", packs, tau_common(tabs))], fig_dir / FIGURES[1]))
-    curves = [r for r in runs if r.phi.size]
-    if curves:
-        phi = rs.curve_spread([r.phi_n for r in curves], [r.phi for r in curves])
-        written.append(figs.compaction(
-            [(f"replica {r.replica}", r.phi_n, r.phi) for r in curves], phi,
-            fig_dir / FIGURES[2], n_probe=_common([r.n_probe for r in curves]),
-            column=_common([r.column for r in curves]) or "phi"))
-    return written
-
-
-def _common(values: list) -> Any:
-    """The value all replicas share, else ``None`` (replicas of one protocol share it)."""
-    distinct = {v for v in values if v is not None}
-    return distinct.pop() if len(distinct) == 1 else None

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from taplab.analysis.pipeline.fit import FIT_JSON
-from taplab.analysis.pipeline.replica_data import SCALARS
+from taplab.analysis.pipeline.packs import SCALARS
 from taplab.workflow import replicas, store
 
 REPORT_NAME = "report.html"

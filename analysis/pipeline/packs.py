@@ -1,4 +1,9 @@
-"""What a replica set's aggregate takes from each of its runs and each run's fit.
+"""A pack: what a set of packs (a replica set, a sweep member, a campaign cell) takes of each.
+
+A set's numbers are over packs, whatever holds them: a run directory
+(:func:`read_pack`, then :func:`with_fit`), or a ledger record that outlived its run
+(:mod:`taplab.analysis.pipeline.campaign_packs`). :mod:`taplab.analysis.pipeline.pack_set`
+aggregates a list of them.
 
 From the run directory (through :class:`~taplab.workflow.rundata.RunData`): the yield
 fraction of every tap of the probing stage as ``taplab analyze`` wrote it into
@@ -34,15 +39,15 @@ SCALARS: tuple[tuple[str, str], ...] = (
 
 
 @dataclass
-class ReplicaRun:
-    """The numbers of one replica read from its run directory (not from its fit).
+class Pack:
+    """The numbers of one pack: its taps' yield fractions and packing, its fit, its speckle.
 
     Attributes
     ----------
     replica
-        K of ``replica=K``.
+        K of ``replica=K`` (a campaign's pack K), 0 when the pack is not one of a set.
     root
-        The run directory.
+        The run directory (``None`` for a pack read from a ledger record).
     stage
         Its probing stage.
     F_t_w, F
@@ -56,6 +61,15 @@ class ReplicaRun:
         bulk box), NaN where not measured.
     n_probe
         Tap number of the first probing tap (``None`` if the stage has no tap).
+    fit
+        Its ``fit.json`` (as :func:`~taplab.analysis.pipeline.fit.fit_run` returns it), or
+        ``None`` when it was not fitted (``message`` says why).
+    speckle
+        The aging analysis of its probe, which a set pools (``None`` if not at hand).
+    F_by_slip
+        ``{s: F(> s)}`` per probing tap (the slip thresholds of ``taplab analyze``, in m).
+    label, seed
+        The pack's name in its set (``replica=2``, ``pack=2``) and preparation seed.
     """
 
     replica: int
@@ -71,6 +85,18 @@ class ReplicaRun:
     column: str | None
     n_probe: float | None
     notes: list[str] = field(default_factory=list)
+    fit: dict[str, Any] | None = None
+    speckle: Any = None
+    message: str | None = None
+    F_by_slip: dict[float, np.ndarray] = field(default_factory=dict)
+    label: str = ""
+    seed: int | None = None
+    read: bool = True  # False for a pack whose run could not be read (only its message)
+
+    @property
+    def controls_passed(self) -> bool | None:
+        """The fit's verdict on every control (``None``: not fitted, or not checkable)."""
+        return ((self.fit or {}).get("controls") or {}).get("passed")
 
     @property
     def F_avg(self) -> float | None:
@@ -79,8 +105,8 @@ class ReplicaRun:
         return float(self.F[ok].mean()) if ok.any() else None
 
 
-def read_run(root: Path, stage: str | None = None) -> ReplicaRun:
-    """Read one replica's yield fractions, phi_s and compaction curve.
+def read_pack(root: Path, stage: str | None = None) -> Pack:
+    """Read one pack's yield fractions, phi_s and compaction curve from its run directory.
 
     Parameters
     ----------
@@ -109,7 +135,41 @@ def read_run(root: Path, stage: str | None = None) -> ReplicaRun:
         stage = stage if stage is not None else run.probing_stage()
         summary = run.summary
         notes = list(run.notes)
-    rows = [t for t in summary.get("taps", []) if stage is not None and t.get("stage") == stage]
+    if summary.get("status") not in (None, "complete"):
+        notes.append(f"{root}: status {summary.get('status')!r}: its taps so far are averaged "
+                     "in (resume it with the same taplab run command)")
+    return pack_of_rows(summary.get("taps", []), taps, stage, summary.get("initial"),
+                        status=summary.get("status"), n_particles=summary.get("n_particles"),
+                        replica=replicas.replica_of(root) or 0, label=root.name, root=root,
+                        notes=notes)
+
+
+def columns(rows: list[dict[str, Any]]) -> dict[str, np.ndarray]:
+    """A per-tap table as columns (``None`` as NaN), as ``run.h5``'s ``/taps`` reads."""
+    keys = [k for k in dict.fromkeys(k for r in rows for k in r)
+            if all(not isinstance(r.get(k), dict) for r in rows)]
+    out: dict[str, np.ndarray] = {}
+    for k in keys:
+        vals = [r.get(k) for r in rows]
+        if all(isinstance(v, str) for v in vals):
+            out[k] = np.asarray(vals)
+        else:
+            out[k] = np.asarray([np.nan if v is None else v for v in vals], float)
+    return out
+
+
+def pack_of_rows(rows_all: list[dict[str, Any]], taps: dict[str, np.ndarray] | None,
+                 stage: str | None, initial: Any, *, status: str | None = None,
+                 n_particles: int | None = None, replica: int = 0, label: str = "",
+                 root: Path | None = None, notes: list[str] | None = None) -> Pack:
+    """A pack from its per-tap rows (summary.json's ``taps``, or a ledger record's).
+
+    ``taps`` is the same table as columns (``run.h5``'s ``/taps``); ``None`` builds it from
+    the rows.
+    """
+    notes = list(notes or [])
+    taps = columns(rows_all) if taps is None else taps
+    rows = [t for t in rows_all if stage is not None and t.get("stage") == stage]
     idx = np.asarray([t.get("index", np.nan) for t in rows], float)
     F = np.asarray([np.nan if t.get("sliding_fraction") is None else t["sliding_fraction"]
                     for t in rows], float)
@@ -117,25 +177,21 @@ def read_run(root: Path, stage: str | None = None) -> ReplicaRun:
     keep = np.isfinite(F)
     tw = idx - (first if first is not None else 0.0)
     if rows and not keep.any():
-        notes.append(f"{root}: no yield fraction in summary.json: run `taplab analyze` first")
-    if summary.get("status") not in (None, "complete"):
-        notes.append(f"{root}: status {summary.get('status')!r}: its taps so far are averaged "
-                     "in (resume it with the same taplab run command)")
-    initial = summary.get("initial")
+        notes.append(f"{label or root}: no yield fraction per tap: run `taplab analyze` first")
     col = phi_column(taps)
     phi = np.asarray(taps[col], float) if col else np.zeros(0)
     if col == "phi_bulk" and not np.isfinite(phi).any() and "phi_surface" in taps:
         # a pile too small for a bulk box: its curve is the surface one (phi_s stays as the
         # fit reports it, from the bulk column)
         col, phi = "phi_surface", np.asarray(taps["phi_surface"], float)
-    return ReplicaRun(
-        replica=replicas.replica_of(root) or 0, root=root, stage=stage,
-        status=summary.get("status"), n_particles=summary.get("n_particles"),
+    return Pack(
+        replica=replica, root=root, stage=stage, status=status, n_particles=n_particles,
         F_t_w=tw[keep], F=F[keep],
         phi_s=phi_s(taps, stage, initial if isinstance(initial, dict) else {})
         if stage is not None else None,
         phi_n=np.arange(1, phi.size + 1, dtype=float), phi=phi, column=col,
-        n_probe=None if first is None else first, notes=notes)
+        n_probe=None if first is None else first, notes=notes,
+        F_by_slip=slip_columns(rows, keep), label=label)
 
 
 def fit_values(fit: dict[str, Any] | None) -> dict[str, Any]:
@@ -153,9 +209,40 @@ def fit_values(fit: dict[str, Any] | None) -> dict[str, Any]:
     return out
 
 
-def member_row(run: ReplicaRun | None, fit: dict[str, Any] | None, replica: int,
+def slip_columns(rows: list[dict[str, Any]], keep: np.ndarray) -> dict[float, np.ndarray]:
+    """``{s: F(> s)}`` of the taps ``rows[keep]`` from their ``sliding_fraction_by_slip_m``."""
+    kept = [r for r, k in zip(rows, keep, strict=True) if k]
+    keys = sorted({float(s) for r in kept for s in (r.get("sliding_fraction_by_slip_m") or {})})
+    return {s: np.asarray([_slip(r, s) for r in kept], float) for s in keys}
+
+
+def _slip(row: dict[str, Any], s: float) -> float:
+    for k, v in (row.get("sliding_fraction_by_slip_m") or {}).items():
+        if float(k) == s and v is not None:
+            return float(v)
+    return float("nan")
+
+
+def unreadable(replica: int, label: str, message: str, root: Path | None = None) -> Pack:
+    """A pack whose run could not be read: a row with its message, no numbers."""
+    empty = np.zeros(0)
+    return Pack(replica=replica, root=root, stage=None, status=None, n_particles=None,
+                F_t_w=empty, F=empty, phi_s=None, phi_n=empty, phi=empty, column=None,
+                n_probe=None, message=message, label=label, read=False)
+
+
+def with_fit(pack: Pack, fit: dict[str, Any] | None, speckle: Any = None,
+             message: str | None = None, seed: int | None = None) -> Pack:
+    """``pack`` with its fit, the speckle analysis the fit made and its seed."""
+    pack.fit, pack.speckle, pack.message = fit, speckle, message
+    if seed is not None:
+        pack.seed = seed
+    return pack
+
+
+def member_row(run: Pack | None, fit: dict[str, Any] | None, replica: int,
                directory: str, seed: int | None, message: str | None) -> dict[str, Any]:
-    """One replica's row of the set's ``fit.json``: its own numbers, before averaging."""
+    """One pack's row of a set's ``fit.json``: its own numbers, before averaging."""
     v = fit_values(fit)
     row: dict[str, Any] = {
         "replica": replica, "dir": directory, "seed": seed,

@@ -1,0 +1,137 @@
+"""The statistics of a campaign's cells: over packs, paired between cells, pooled tau-F laws.
+
+Physics on arrays only (no file). A cell's number is a mean over its packs with the
+pack-to-pack standard error (:mod:`taplab.analysis.replica_stats`); a knob's effect is the
+mean of the differences pack K of the knob's cell minus pack K of its base cell, which share
+their compacted pack, with the sem of those differences; the trap model's link tau ~ 1/F is
+tested by one exponent fitted over every pack of a cell at once, each pack with its own
+prefactor.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from taplab.analysis import replica_stats as rs
+from taplab.analysis.model_compare import smoothed_F
+
+
+def mean_after(t_w: ArrayLike, values: ArrayLike, t_min: float) -> float | None:
+    """Mean of ``values`` over the taps with ``t_w >= t_min`` (``None`` without any)."""
+    t = np.asarray(t_w, float)
+    v = np.asarray(values, float)
+    ok = (t >= t_min) & np.isfinite(v)
+    return float(v[ok].mean()) if ok.any() else None
+
+
+def interpolate_log(t_w: ArrayLike, tau: ArrayLike, at: float) -> float | None:
+    """``tau`` at ``at`` by log-log interpolation, ``None`` outside the measured ``t_w``."""
+    t = np.asarray(t_w, float)
+    y = np.asarray(tau, float)
+    ok = (t > 0) & np.isfinite(y) & (y > 0)
+    t, y = t[ok], y[ok]
+    if t.size == 0 or not t.min() <= at <= t.max():
+        return None
+    o = np.argsort(t)
+    return float(np.exp(np.interp(math.log(at), np.log(t[o]), np.log(y[o]))))
+
+
+def paired(knob: dict[int, float | None], base: dict[int, float | None]
+           ) -> dict[str, float | int | list | None]:
+    """Mean and sem of ``knob[k] - base[k]`` over the packs ``k`` that have both."""
+    packs = sorted(set(knob) & set(base))
+    s = rs.paired_difference([knob[k] for k in packs], [base[k] for k in packs])
+    per = {k: (None if knob[k] is None or base[k] is None else knob[k] - base[k])
+           for k in packs}
+    return {"mean": s.mean, "sem": s.sem, "n": s.n, "per_pack": per}
+
+
+@dataclass(frozen=True)
+class PooledPowerLaw:
+    """``tau = C_pack F^-gamma`` over several packs: one exponent, one prefactor per pack."""
+
+    gamma: float | None
+    gamma_err: float | None
+    n_points: int
+    n_packs: int
+    reduced_chi2: float | None
+    ln_F_range: float | None
+    message: str | None = None
+
+    @property
+    def ci95(self) -> list[float] | None:
+        if self.gamma is None or self.gamma_err is None:
+            return None
+        return [self.gamma - 1.96 * self.gamma_err, self.gamma + 1.96 * self.gamma_err]
+
+    def as_dict(self) -> dict:
+        ci = self.ci95
+        return {"gamma": self.gamma, "gamma_err": self.gamma_err, "gamma_ci95": ci,
+                "holds": None if ci is None else bool(ci[0] <= 1 <= ci[1]),
+                "n_points": self.n_points, "n_packs": self.n_packs,
+                "reduced_chi2": self.reduced_chi2, "ln_F_range": self.ln_F_range,
+                "message": self.message}
+
+
+def tau_vs_F_pooled(packs: Sequence[tuple[ArrayLike, ArrayLike, ArrayLike, ArrayLike,
+                                          ArrayLike]]) -> PooledPowerLaw:
+    """Fit ``ln tau = c_p - gamma ln F(t_w)`` over packs at once (weighted least squares).
+
+    Parameters
+    ----------
+    packs
+        Per pack ``(t_w, tau, tau_err, F_t_w, F)``: its tau(t_w) and its yield fraction per
+        tap (F is smoothed over a log-window around each t_w,
+        :func:`taplab.analysis.model_compare.smoothed_F`, as the one-pack test does).
+
+    The trap model's reading of the speckle (tau proportional to the time between yields)
+    predicts ``gamma = 1``. Each pack has its own prefactor (the probe, its size, its
+    decorrelation length), so only how tau and F change together within a pack enters
+    ``gamma``. The error is the weighted fit's, scaled by sqrt(reduced chi2) when that
+    exceeds 1 (the scatter about one law then sets it).
+    """
+    xs, ys, ws, who = [], [], [], []
+    for tw, tau, tau_err, F_tw, F in packs:
+        tw = np.asarray(tw, float)
+        tau = np.asarray(tau, float)
+        err = np.asarray(tau_err, float)
+        Fs = smoothed_F(F_tw, F, tw) if tw.size else np.zeros(0)
+        ok = (tw > 0) & np.isfinite(tau) & (tau > 0) & np.isfinite(Fs) & (Fs > 0) \
+            & np.isfinite(err) & (err > 0)
+        if ok.sum() < 2:
+            continue
+        xs.append(np.log(Fs[ok]))
+        ys.append(np.log(tau[ok]))
+        ws.append((tau[ok] / err[ok]) ** 2)  # 1 / var(ln tau)
+        who.append(np.full(int(ok.sum()), len(who)))
+    n_packs = len(xs)
+    if n_packs == 0:
+        return PooledPowerLaw(None, None, 0, 0, None, None,
+                              "no pack with two t_w holding tau and F > 0")
+    x, y, w, g = (np.concatenate(v) for v in (xs, ys, ws, who))
+    n = x.size
+    dof = n - n_packs - 1
+    spread_lnF = float(max(np.ptp(v) for v in xs))
+    if dof < 1:
+        return PooledPowerLaw(None, None, n, n_packs, None, spread_lnF,
+                              f"{n} points over {n_packs} packs: too few for an exponent "
+                              "beside each pack's prefactor")
+    # design: one column per pack's intercept, then -ln F
+    A = np.zeros((n, n_packs + 1))
+    A[np.arange(n), g.astype(int)] = 1.0
+    A[:, -1] = -x
+    sw = np.sqrt(w)
+    coef, *_ = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)
+    resid = (y - A @ coef) * sw
+    chi2 = float(resid @ resid) / dof
+    try:
+        cov = np.linalg.inv((A * w[:, None]).T @ A)
+    except np.linalg.LinAlgError:
+        return PooledPowerLaw(None, None, n, n_packs, chi2, spread_lnF,
+                              "F does not vary within the packs: no exponent")
+    err = math.sqrt(max(cov[-1, -1], 0.0) * max(1.0, chi2))
+    return PooledPowerLaw(float(coef[-1]), err, n, n_packs, chi2, spread_lnF)

@@ -1,0 +1,162 @@
+"""The figures and the HTML page of ``taplab campaign report``, from its numbers.
+
+The numbers are :func:`taplab.analysis.pipeline.campaign_report.report_numbers`'; the page is
+rendered by :func:`taplab.analysis.pipeline.report_html.render` (one file, figures embedded).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from taplab.analysis import replica_stats as rs
+from taplab.analysis.figures import campaign as cfigs
+from taplab.analysis.figures import replicas as rfigs
+from taplab.analysis.pipeline.numtext import num
+from taplab.analysis.pipeline.packs import Pack, fit_values
+from taplab.analysis.pipeline.report_figures import Figure
+from taplab.analysis.pipeline.report_html import Page, Section, anchor, render, scroll
+from taplab.workflow import store
+
+CAPTIONS = {
+    "campaign_tau_tw.png": "tau(t_w) of every cell: mean ± sem over the packs that pass every "
+                           "control (the paper's Fig. 3 for the fig3 campaign)",
+    "campaign_cells_tau.png": "tau(t_w) of each cell: every pack (thin) and the mean ± sem",
+    "campaign_exponents.png": "alpha and beta per cell, mean ± sem over passing packs (x: all "
+                              "packs), beside the paper's",
+    "campaign_paired.png": "each knob's paired effect by pack on beta, alpha and the late F",
+    "campaign_tau_vs_F.png": "the exponent of tau against F(> s), pooled over each cell's "
+                             "passing packs, with its 95 % interval; the trap model's is 1",
+}
+
+
+def figures(fig_dir: Path, numbers: Mapping[str, Any],
+            packs: Mapping[str, Mapping[int, Pack]]) -> list[Path]:
+    """Draw the report's figures into ``fig_dir``; the paths written."""
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    cells = numbers["cells"]
+    out = [cfigs.tau_bands(cells, fig_dir / "campaign_tau_tw.png",
+                           title=f"campaign {numbers['campaign']}")]
+    panels = []
+    for c in cells:
+        mine = [p for p in packs[c["name"]].values() if p.fit is not None]
+        curves = [(p.label + ("" if p.controls_passed else " (fails a control)"),
+                   np.asarray(fit_values(p.fit)["tau"].get("t_w", []), float),
+                   np.asarray(fit_values(p.fit)["tau"].get("tau", []), float)) for p in mine]
+        t = c["tau"]
+        spread = rs.CurveSpread(np.asarray(t["t_w"], float), np.asarray(t["mean"], float),
+                                np.asarray(t["sem"], float), np.asarray(t["n"], np.int64))
+        panels.append((f"{c['name']}: {c['n_passing']} of {c['n_packs']} packs pass",
+                       curves, spread))
+    if panels:
+        out.append(rfigs.tau_vs_tw(panels, fig_dir / "campaign_cells_tau.png"))
+    out.append(cfigs.exponents(cells, fig_dir / "campaign_exponents.png"))
+    if numbers["paired"]:
+        out.append(cfigs.paired_effects(numbers["paired"], fig_dir / "campaign_paired.png"))
+    out.append(cfigs.tau_vs_F(cells, fig_dir / "campaign_tau_vs_F.png"))
+    return out
+
+
+def _table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
+                   for r in rows)
+    return scroll(f'<table class="members"><thead><tr>{th}</tr></thead><tbody>{body}'
+                  "</tbody></table>")
+
+
+def _pm(block: Mapping[str, Any], name: str, prefix: str = "") -> str:
+    m, s = block.get(f"{prefix}{name}_mean"), block.get(f"{prefix}{name}_sem")
+    if m is None:
+        return "—"
+    return f"{num(m, 3)} ± {num(s, 2)}" if s is not None else num(m, 3)
+
+
+def cells_html(cells: Sequence[Mapping[str, Any]]) -> str:
+    head = ("cell", "packs (passing)", "φ_s", "β", "α", "F", "x", "β all packs",
+            "β by decade (passing)", "pooled probe β", "decks")
+    rows = []
+    for c in cells:
+        pool = c.get("pooled_probe") or {}
+        dec = "; ".join(f"{d['t_w_range'][0]}–{d['t_w_range'][1]}: "
+                        f"{num(d['mean'], 2)} ± {num(d['sem'], 2)} ({d['n']})"
+                        for d in c["beta_by_decade"]) or "—"
+        rows.append((c["name"], f"{c['n_packs']} ({c['n_passing']})", _pm(c, "phi_s"),
+                     _pm(c, "beta"), _pm(c, "alpha"), _pm(c, "F_avg"), _pm(c, "x"),
+                     _pm(c["all_packs"], "beta"), dec,
+                     num((pool.get("beta") or {}).get("value"), 3)
+                     if "beta" in pool else pool.get("message", "—"),
+                     ", ".join(f"{k[:8]} ×{v}" for k, v in c["decks_counts"].items()) or "—"))
+    return _table(head, rows)
+
+
+def paired_html(paired: Sequence[Mapping[str, Any]]) -> str:
+    head = ("knob − base", "pairs", "Δβ", "Δα", "Δτ(t_w=10)", "Δτ(t_w=50)", "Δln τ(50)",
+            "ΔF (t_w ≥ 50)", "ΔF(> 1 nm) (t_w ≥ 50)", "cost ×")
+    rows = [(f"{p['cell']} − {p['base']}", str(p["n_pairs"]),
+             *(_pm(p, n, "d_") for n in ("beta", "alpha", "tau10", "tau50", "ln_tau50",
+                                         "F_late", "F1nm_late")),
+             num(p.get("cost_ratio"), 3)) for p in paired]
+    return _table(head, rows)
+
+
+def tau_vs_F_html(cells: Sequence[Mapping[str, Any]]) -> str:
+    scales = list((cells[0].get("tau_vs_F") or {}).keys()) if cells else []
+    head = ("cell", *(f"γ of {s} [95 %]" for s in scales))
+    rows = []
+    for c in cells:
+        row = [c["name"]]
+        for s in scales:
+            b = (c.get("tau_vs_F") or {}).get(s) or {}
+            if b.get("gamma") is None:
+                row.append(b.get("message") or "—")
+            else:
+                ci = b.get("gamma_ci95") or [None, None]
+                row.append(f"{num(b['gamma'], 3)} [{num(ci[0], 3)}, {num(ci[1], 3)}] "
+                           f"({b['n_packs']} packs, {b['n_points']} t_w)")
+        rows.append(row)
+    return _table(head, rows)
+
+
+def write_page(path: Path, numbers: Mapping[str, Any], figs: Sequence[Path]) -> Path:
+    """Write the campaign's page to ``path`` (figures embedded); returns ``path``."""
+    notes = []
+    for c in numbers["cells"]:
+        if c["mixes_decks"]:
+            notes.append(f"cell {c['name']} mixes records of different decks "
+                         f"({', '.join(f'{k[:8]} ×{v}' for k, v in c['decks_counts'].items())}"
+                         f"): only those on {str(c['decks_sha256'])[:8]} are pooled")
+        if c["duplicates"]:
+            notes.append(f"cell {c['name']}: {len(c['duplicates'])} second record(s) of a pack "
+                         "that differ from the first: " + ", ".join(c["duplicates"]))
+        if c["n_packs"] < c["packs_wanted"]:
+            notes.append(f"cell {c['name']}: {c['n_packs']} of {c['packs_wanted']} packs "
+                         "recorded so far")
+    fig_objs = [Figure(f.relative_to(path.parent / "figures"), CAPTIONS.get(f.name, f.name),
+                       "campaign", base64.b64encode(f.read_bytes()).decode("ascii"))
+                for f in figs]
+    sections = [
+        Section("Cells", anchor("cells"), intro="Means ± pack-to-pack standard errors over "
+                "the packs that pass every control (null tap, gentleness, overburden, at "
+                "rest), with the count of packs in brackets.", html=cells_html(
+                    numbers["cells"])),
+        Section("Knobs, paired by pack", anchor("paired"), intro="Pack K of a knob's cell "
+                "minus pack K of its base cell, over the packs both pass; the sem is that of "
+                "the differences.", html=paired_html(numbers["paired"]) if numbers["paired"]
+                else "<p>No cell names a base.</p>"),
+        Section("τ against F(> s)", anchor("tau-vs-F"), intro="The trap model reads τ as "
+                "the time between yields: τ ∝ 1/F. Fitted over each cell's passing packs at "
+                "once, each pack with its own prefactor.", html=tau_vs_F_html(
+                    numbers["cells"])),
+        Section("Figures", anchor("figures"), figures=fig_objs, columns=1),
+    ]
+    page = Page("campaign", numbers["campaign"], Path(numbers["ledger"]),
+                description=numbers.get("description", ""), notes=notes,
+                headline=f"<p>{numbers['n_records']} records in the ledger.</p>",
+                sections=sections)
+    store.write_text_atomic(path, render(page))
+    return path

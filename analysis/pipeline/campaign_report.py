@@ -1,0 +1,226 @@
+"""``taplab campaign report NAME``: a campaign's numbers from its ledger alone.
+
+Every cell is a set of packs (its records on the decks most of them share,
+:func:`~taplab.analysis.pipeline.campaign_packs.by_cell`), aggregated as a replica set is
+(:func:`taplab.analysis.pipeline.pack_set.summarise`): alpha, beta and beta by decade as mean
+± pack-to-pack sem over the packs that pass every control (and over all), the pooled probe of
+the passing packs, tau(t_w) with its band. A cell that names a ``base`` gets the paired
+differences by pack (:func:`paired_block`), and every cell the trap model's tau ~ 1/F tested
+at each slip scale over its packs at once (:func:`tau_vs_F_block`). The page, figures and
+``report.json`` are written by :mod:`taplab.analysis.pipeline.campaign_page`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from taplab.analysis import campaign_stats as cs
+from taplab.analysis import replica_stats as rs
+from taplab.analysis.pipeline import campaign_page
+from taplab.analysis.pipeline.campaign_packs import CellRecords, by_cell, pack_of_record
+from taplab.analysis.pipeline.fit import fmt
+from taplab.analysis.pipeline.pack_set import summarise, tau_common
+from taplab.analysis.pipeline.packs import Pack, fit_values
+from taplab.workflow import campaign as cp
+from taplab.workflow import ledger, store
+
+#: Slip scales of the tau ~ 1/F test: 0 is the relative test (F itself), then F(> s).
+SLIP_SCALES_M = (0.0, 1e-10, 1e-9, 1e-8)
+#: Waiting times of the paired tau, and where the late F begins.
+TW_PAIRED = (10, 50)
+LATE_TW = 50
+#: The slip scale of the paired F(> s).
+PAIRED_SLIP_M = 1e-9
+
+
+def _over(rows: Sequence[dict[str, Any]], key: str) -> rs.Spread:
+    return rs.spread([r.get(key) for r in rows])
+
+
+def decade_block(packs: Sequence[Pack]) -> list[dict[str, Any]]:
+    """beta within each decade of t_w, mean ± sem over ``packs`` (their fits' values)."""
+    table: dict[tuple[int, int], list[float | None]] = {}
+    for p in packs:
+        for d in (p.fit or {}).get("beta_by_decade") or []:
+            table.setdefault(tuple(d["t_w_range"]), []).append(d.get("value"))
+    out = []
+    for rng in sorted(table):
+        s = rs.spread(table[rng])
+        out.append({"t_w_range": list(rng), "mean": s.mean, "sem": s.sem, "n": s.n})
+    return out
+
+
+def _tau_tables(packs: Sequence[Pack]) -> list[dict[str, Any]]:
+    return [fit_values(p.fit)["tau"] for p in packs if p.fit is not None]
+
+
+def tau_vs_F_block(packs: Sequence[Pack]) -> dict[str, Any]:
+    """The exponent of tau against F(> s) pooled over ``packs``, for each slip scale."""
+    out = {}
+    for s in SLIP_SCALES_M:
+        data = []
+        for p in packs:
+            tab = fit_values(p.fit)["tau"]
+            F = p.F if s == 0 else p.F_by_slip.get(s)
+            if F is None or not tab.get("t_w"):
+                continue
+            data.append((tab["t_w"], tab["tau"], tab["tau_err"], p.F_t_w, F))
+        key = "F" if s == 0 else f"F(>{s:g} m)"
+        out[key] = {"slip_m": s, **cs.tau_vs_F_pooled(data).as_dict()}
+    return out
+
+
+def cell_block(cell: cp.Cell, recs: CellRecords, packs: list[Pack]) -> dict[str, Any]:
+    """A cell's numbers over its pooled records' packs."""
+    summary = summarise(packs) if packs else {}
+    rows = summary.get("members", [])
+    ok = [r for r in rows if r.get("controls_passed") is True]
+    passing = [p for p in packs if p.controls_passed is True]
+    tau = tau_common(_tau_tables(passing))
+    block: dict[str, Any] = {
+        "name": cell.name, "base": cell.base, "protocol": cell.protocol,
+        "member": cell.member, "knobs": cell.knobs, "packs_wanted": cell.packs,
+        "n_packs": len(packs), "n_passing": len(passing),
+        "packs": [p.replica for p in packs], "passing": [p.replica for p in passing],
+        "failed": [p.replica for p in packs if p.controls_passed is False],
+        "decks_sha256": recs.decks, "decks_counts": recs.decks_counts,
+        "mixes_decks": recs.mixed,
+        "records_on_other_decks": [str(r.path) for r in recs.others],
+        "duplicates": [str(r.path) for r in recs.duplicates],
+    }
+    for name in ("beta", "alpha", "x", "phi_s", "F_avg"):
+        block.update(_over(ok, name).keys(name))
+    block["all_packs"] = {k: v for name in ("beta", "alpha", "x", "phi_s", "F_avg")
+                          for k, v in _over(rows, name).keys(name).items()}
+    block["beta_by_decade"] = decade_block(passing)
+    block["beta_by_decade_all_packs"] = decade_block(packs)
+    block["tau"] = {"t_w": tau.x.tolist(), "mean": tau.mean.tolist(),
+                    "sem": tau.sem.tolist(), "n": tau.n.tolist()}
+    block["pooled_probe"] = summary.get("pooled_probe")
+    block["tau_vs_F"] = tau_vs_F_block(passing)
+    block["particle_steps_mean"] = rs.spread(
+        [r.particle_steps for r in recs.pooled]).mean
+    block["members"] = rows
+    return block
+
+
+def _pack_numbers(p: Pack) -> dict[str, float | None]:
+    v = fit_values(p.fit)
+    late = cs.mean_after(p.F_t_w, p.F, LATE_TW)
+    slip = p.F_by_slip.get(PAIRED_SLIP_M)
+    out: dict[str, float | None] = {
+        "beta": v["beta"], "alpha": v["alpha"], "F_late": late,
+        "F1nm_late": None if slip is None else cs.mean_after(p.F_t_w, slip, LATE_TW)}
+    for t in TW_PAIRED:
+        tau = cs.interpolate_log(v["tau"].get("t_w", []), v["tau"].get("tau", []), t)
+        out[f"tau{t}"] = tau
+        out[f"ln_tau{t}"] = None if tau is None else float(np.log(tau))
+    return out
+
+
+def probe_cost(rec: ledger.Record, base: ledger.Record) -> tuple[float, float]:
+    """Particle-steps of the stages from the first one whose key differs, in both records."""
+    a, b = rec.data["cost"].get("stages") or [], base.data["cost"].get("stages") or []
+    first = next((i for i, (x, y) in enumerate(zip(a, b, strict=False))
+                  if x.get("key") != y.get("key")), min(len(a), len(b)))
+    return (sum(s.get("particle_steps", 0.0) for s in a[first:]),
+            sum(s.get("particle_steps", 0.0) for s in b[first:]))
+
+
+def paired_block(cell: cp.Cell, knob: CellRecords, base: CellRecords,
+                 packs: dict[str, dict[int, Pack]]) -> dict[str, Any]:
+    """Pack-by-pack differences of ``cell`` from its base over the packs both pass."""
+    mine, theirs = packs[cell.name], packs[base.cell]
+    both = sorted(k for k in set(mine) & set(theirs)
+                  if mine[k].controls_passed is True and theirs[k].controls_passed is True)
+    nums = {k: (_pack_numbers(mine[k]), _pack_numbers(theirs[k])) for k in both}
+    out: dict[str, Any] = {"cell": cell.name, "base": base.cell, "knobs": cell.knobs,
+                           "n_pairs": len(both), "packs": both,
+                           "pairs_any_verdict": len(set(mine) & set(theirs))}
+    names = ["beta", "alpha", "F_late", "F1nm_late"] + [f"{p}{t}" for t in TW_PAIRED
+                                                          for p in ("tau", "ln_tau")]
+    for name in names:
+        d = cs.paired({k: a[name] for k, (a, _) in nums.items()},
+                      {k: b[name] for k, (_, b) in nums.items()})
+        out[f"d_{name}_mean"], out[f"d_{name}_sem"] = d["mean"], d["sem"]
+        out[f"d_{name}_per_pack"] = d["per_pack"]
+    recs_k = {r.pack: r for r in knob.pooled}
+    recs_b = {r.pack: r for r in base.pooled}
+    ratios = []
+    for k in sorted(set(recs_k) & set(recs_b)):
+        a, b = probe_cost(recs_k[k], recs_b[k])
+        if b > 0:
+            ratios.append(a / b)
+    out["cost_ratio"] = float(np.mean(ratios)) if ratios else None
+    out["cost_ratio_what"] = ("particle-steps of the stages the knob changes (from the first "
+                              "whose key differs), the knob's over the base's, mean over packs")
+    return out
+
+
+def report_numbers(name: str, ledger_root: Path, np_ranks: int = 1) -> dict[str, Any]:
+    """The numbers of ``taplab campaign report NAME`` (``cells``, ``paired``), and packs."""
+    camp = cp.read(name)
+    records = ledger.read_records(ledger_root, camp.name)
+    cells, split, packs = [], {}, {}
+    for c in camp.cells:
+        today = ledger.decks_digest(camp.base_protocol(c), np_ranks)
+        split[c.name] = by_cell(records, c.name, today)
+        packs[c.name] = {r.pack: pack_of_record(r) for r in split[c.name].pooled}
+        cells.append(cell_block(c, split[c.name], list(packs[c.name].values())))
+    paired = [paired_block(c, split[c.name], split[c.base], packs)
+              for c in camp.cells if c.base is not None]
+    return {"campaign": camp.name, "description": camp.description,
+            "ledger": str(Path(ledger_root) / camp.name), "n_records": len(records),
+            "cells": cells, "paired": paired, "_packs": packs}
+
+
+def describe(out: dict[str, Any]) -> list[str]:
+    """The lines ``taplab campaign report`` prints."""
+    lines = [f"campaign {out['campaign']}: {out['n_records']} records ({out['ledger']})"]
+    for c in out["cells"]:
+        lines.append(f"  {c['name']}: {c['n_passing']} of {c['n_packs']} packs pass every "
+                     f"control; beta = {_pm(c, 'beta')}, alpha = {_pm(c, 'alpha')}, "
+                     f"F = {_pm(c, 'F_avg')}"
+                     + ("  (mixes decks: " + ", ".join(f"{k[:8]} x{v}" for k, v in
+                                                       c["decks_counts"].items()) + ")"
+                        if c["mixes_decks"] else ""))
+    for p in out["paired"]:
+        lines.append(f"  {p['cell']} - {p['base']} over {p['n_pairs']} pairs: "
+                     f"d_beta = {_pmd(p, 'beta')}, d_alpha = {_pmd(p, 'alpha')}, "
+                     f"d_F(t_w >= {LATE_TW}) = {_pmd(p, 'F_late')}, cost x"
+                     f"{fmt(p['cost_ratio'])}")
+    return lines
+
+
+def _pm(c: dict[str, Any], name: str) -> str:
+    m, s, n = c.get(f"{name}_mean"), c.get(f"{name}_sem"), c.get(f"{name}_n")
+    if m is None:
+        return "n/a"
+    return f"{fmt(m)} ± {fmt(s, 2)} ({n})" if s is not None else f"{fmt(m)} ({n})"
+
+
+def _pmd(p: dict[str, Any], name: str) -> str:
+    m, s = p.get(f"d_{name}_mean"), p.get(f"d_{name}_sem")
+    if m is None:
+        return "n/a"
+    return f"{m:+.3g} ± {fmt(s, 2)}" if s is not None else f"{m:+.3g}"
+
+
+def write_report(name: str, ledger_root: Path, out_dir: Path | None = None,
+                 np_ranks: int = 1) -> dict[str, Any]:
+    """Write ``OUT/report.json``, ``OUT/report.html`` and ``OUT/figures/*.png``.
+
+    Returns ``{"json": numbers, "lines": printed lines, "html": path}``.
+    """
+    numbers = report_numbers(name, ledger_root, np_ranks)
+    packs = numbers.pop("_packs")
+    out_dir = Path(out_dir or f"campaign-{numbers['campaign']}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    figures = campaign_page.figures(out_dir / "figures", numbers, packs)
+    numbers["figures"] = [str(f.relative_to(out_dir)) for f in figures]
+    store.write_json_atomic(out_dir / "report.json", numbers)
+    html = campaign_page.write_page(out_dir / "report.html", numbers, figures)
+    return {"json": store.jsonable(numbers), "lines": describe(numbers), "html": html}
