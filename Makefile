@@ -4,7 +4,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 APT_PKGS := liggghts openmpi-bin libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6 libxrender1 libgomp1 \
-            chromium
+            chromium slurmctld slurmd slurm-client munge
 STAMP_APT := $(VENV)/.apt-done
 STAMP_PIP := $(VENV)/.pip-done
 DEMO_OUT ?= demo-run
@@ -17,7 +17,8 @@ setup: $(STAMP_PIP)
 $(STAMP_APT): Makefile
 	@mkdir -p $(VENV)
 	@if ! command -v liggghts >/dev/null || ! command -v mpirun >/dev/null \
-	   || ! ldconfig -p | grep -q libEGL_mesa || ! command -v chromium >/dev/null; then \
+	   || ! ldconfig -p | grep -q libEGL_mesa || ! command -v chromium >/dev/null \
+	   || ! command -v sbatch >/dev/null || ! [ -x /usr/sbin/munged ]; then \
 	  echo "installing Debian packages: $(APT_PKGS)"; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] && echo "" || echo sudo ); \
 	  $$SUDO apt-get update -qq && \

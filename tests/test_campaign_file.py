@@ -1,0 +1,113 @@
+"""Campaign files: cells become the packs `taplab run --replicas` would make; bad input exits 2."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from taplab.workflow import campaign as cp
+from taplab.workflow import protocol, replicas
+from taplab.workflow.campaign_run import parse_duration
+from taplab.workflow.cli import main
+from taplab.workflow.errors import InputError
+
+TINY = Path(__file__).parent / "data" / "campaign" / "tiny.toml"
+
+
+def test_shipped_campaigns_load_and_every_cell_has_a_protocol():
+    names = cp.shipped()
+    assert {"convergence"} <= set(names)
+    for name in names:
+        camp = cp.read(name)
+        for c in camp.cells:
+            assert camp.protocol(c, c.packs).stages[0].kind == "prepare"
+
+
+def test_a_cells_pack_k_is_replica_k_of_its_protocol():
+    """Pack K's seed and hash are replica K's, so a set run by hand is the campaign's."""
+    camp = cp.read("convergence")
+    doc, src = protocol.load_document("aging-window")
+    protocol.set_path(doc, "stages[5].taps", 150, src)
+    proto = protocol.from_dict(doc, src)
+    for k in (1, 2, 4):
+        want = replicas.members(proto, 4)[k - 1][1]
+        got = camp.protocol("base", k)
+        assert got.run_hash() == want.run_hash()
+        assert got.stages[0].seed == replicas.seed_of(proto.stages[0].seed, k)
+    # the replicas.json of a set started by hand before the campaign existed
+    assert camp.protocol("base", 2).run_hash() == "62d9f562f84a30cd"
+
+
+def test_a_knob_cell_shares_the_base_cells_compacted_pack():
+    camp = cp.read("convergence")
+    for cell, first_own in (("dt0.3", 4), ("dt0.6", 4), ("cycles16", 4), ("stiff1GPa", 3)):
+        a, b = camp.protocol(cell, 3), camp.protocol("base", 3)
+        same = [a.stage_hash(i) == b.stage_hash(i) for i in range(len(a.stages))]
+        assert same == [i < first_own for i in range(len(a.stages))], cell
+    dt, _ = protocol.stage_timestep(camp.protocol("dt0.6", 1), 5)
+    rayleigh = camp.protocol("dt0.6", 1).scene.beads.rayleigh_time_s(1e8)
+    assert dt <= 0.6 * rayleigh < 1.001 * dt
+
+
+def test_a_campaign_file_protocol_is_found_beside_it():
+    camp = cp.read(str(TINY))
+    assert [c.name for c in camp.cells] == ["base", "dt0.3"]
+    assert camp.protocol("dt0.3", 2).stages[4].dt_fraction == 0.3
+
+
+def _write(tmp_path: Path, cells: str) -> Path:
+    p = tmp_path / "c.toml"
+    p.write_text('name = "c"\n' + cells)
+    return p
+
+
+@pytest.mark.parametrize(("cells", "field", "allowed"), [
+    ('[[cells]]\nname = "a"\nprotocol = "tiny"\npacks = 0\n', "cells[0].packs", "[1"),
+    ('[[cells]]\nname = "a/b"\nprotocol = "tiny"\n', "cells[0].name", "'/'"),
+    ('[[cells]]\nname = "a"\nprotocol = "tiny"\n[[cells]]\nname = "a"\nprotocol = "tiny"\n',
+     "cells[1].name", "no other cell"),
+    ('[[cells]]\nname = "a"\nprotocol = "tiny"\nbase = "zz"\n', "cells[0].base", "another"),
+    ('[[cells]]\nname = "a"\nprotocol = "tiny"\nset = { "stages[9].taps" = 3 }\n',
+     "cells[0].set.stages[9].taps", "existing key"),
+    ('[[cells]]\nname = "a"\nprotocol = "tiny"\nset = { "stages[1].taps" = -3 }\n',
+     "stages[1].taps", "[0"),
+    ('[[cells]]\nname = "a"\nprotocol = "fig3-aging"\n', "cells[0].member", "taps=20"),
+    ('[[cells]]\nname = "a"\nprotocol = "tiny"\nmember = "taps=2"\n', "cells[0].member",
+     "no sweep"),
+    ('[[cells]]\nname = "a"\nprotocol = "nonesuch"\n', "cells[0].protocol", "nonesuch"),
+    ('[[cells]]\nname = "a"\nprotocol = "tiny"\ncolour = 1\n', "cells[0].colour", "known"),
+    ("", "cells", "at least one"),
+])
+def test_bad_cells_name_field_value_and_range(tmp_path, cells, field, allowed):
+    with pytest.raises(InputError) as err:
+        cp.read(_write(tmp_path, cells))
+    assert err.value.field == field
+    assert allowed in str(err.value)
+
+
+def test_unknown_campaign_cell_and_pack_exit_2(tmp_path, capsys):
+    assert main(["campaign", "status", "nonesuch", "--ledger", str(tmp_path)]) == 2
+    assert "CAMPAIGN = 'nonesuch'" in capsys.readouterr().err
+    assert main(["campaign", "run", "convergence", "--budget", "1h", "--cell", "zz",
+                 "--ledger", str(tmp_path), "--runs", str(tmp_path)]) == 2
+    assert "--cell = 'zz'" in capsys.readouterr().err
+    assert main(["campaign", "run", "convergence", "--budget", "1h", "--cell", "base",
+                 "--pack", "5", "--ledger", str(tmp_path), "--runs", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--pack = 5" in err and "[1, 4]" in err
+
+
+@pytest.mark.parametrize(("text", "seconds"), [
+    ("90m", 5400), ("8h", 28800), ("1h30m", 5400), ("2.5h", 9000), ("3600s", 3600),
+    ("3600", 3600), ("1d", 86400), (" 45M ", 2700)])
+def test_budgets_as_durations(text, seconds):
+    assert parse_duration(text) == pytest.approx(seconds)
+
+
+@pytest.mark.parametrize("text", ["", "soon", "1h-5m", "0m", "h", "-3h", "1.5.2h"])
+def test_a_budget_that_is_not_a_duration_names_budget(text, tmp_path, capsys):
+    with pytest.raises(InputError) as err:
+        parse_duration(text)
+    assert err.value.field == "--budget"
+    assert main(["campaign", "run", "convergence", "--budget", text or "''",
+                 "--ledger", str(tmp_path), "--runs", str(tmp_path)]) == 2

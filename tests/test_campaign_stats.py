@@ -1,0 +1,61 @@
+"""Campaign statistics on answers the tests build themselves."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from taplab.analysis import campaign_stats as cs
+
+
+def test_paired_differences_and_their_sem():
+    base = {1: 1.0, 2: 1.2, 3: 0.9, 4: None}
+    knob = {1: 1.1, 2: 1.5, 3: 0.8, 4: 1.0, 5: 2.0}
+    d = cs.paired(knob, base)
+    diffs = [0.1, 0.3, -0.1]
+    assert d["n"] == 3
+    assert d["mean"] == pytest.approx(np.mean(diffs), abs=1e-15)
+    assert d["sem"] == pytest.approx(np.std(diffs, ddof=1) / math.sqrt(3), abs=1e-15)
+    assert d["per_pack"][4] is None and 5 not in d["per_pack"]
+
+
+def test_late_mean_and_log_interpolation():
+    assert cs.mean_after([0, 10, 50, 60], [9, 9, 1.0, 2.0], 50) == 1.5
+    assert cs.mean_after([0, 10], [1, 2], 50) is None
+    # tau = 3 t_w^1.2 is exact under log-log interpolation
+    t = np.array([4.0, 16.0, 64.0])
+    assert cs.interpolate_log(t, 3 * t**1.2, 10.0) == pytest.approx(3 * 10**1.2, rel=1e-12)
+    assert cs.interpolate_log(t, 3 * t**1.2, 100.0) is None
+
+
+def _window_mean(tw, F, at, width=2**0.5):
+    # the test's own log-window mean, the smoothing the law is fitted through
+    return np.array([np.mean([f for t, f in zip(tw, F, strict=True)
+                              if a / width <= t <= a * width]) for a in at])
+
+
+@pytest.mark.parametrize("gamma", [1.0, 0.6, 2.5])
+def test_the_pooled_exponent_comes_back_exactly_with_a_prefactor_per_pack(gamma):
+    rng = np.random.default_rng(3)
+    packs = []
+    for C in (2.0, 9.0, 40.0):  # packs whose tau differ by their prefactor only
+        F_tw = np.arange(0, 200, dtype=float)
+        F = 0.4 * (1 + F_tw) ** -0.3 * (1 + 0.05 * rng.standard_normal(F_tw.size))
+        tw = np.array([1.0, 3, 9, 27, 81])
+        tau = C * _window_mean(F_tw, F, tw) ** -gamma
+        packs.append((tw, tau, 0.1 * tau, F_tw, F))
+    fit = cs.tau_vs_F_pooled(packs)
+    assert fit.gamma == pytest.approx(gamma, rel=1e-9)
+    assert fit.n_packs == 3 and fit.n_points == 15
+    assert fit.reduced_chi2 == pytest.approx(0.0, abs=1e-12)
+    d = fit.as_dict()
+    assert d["holds"] is (gamma == 1.0)
+
+
+def test_no_exponent_without_a_lever_arm_or_points():
+    one = (np.array([1.0, 2.0]), np.array([1.0, 2.0]), np.array([0.1, 0.2]),
+           np.arange(5.0), np.full(5, 0.2))
+    assert cs.tau_vs_F_pooled([]).gamma is None
+    fit = cs.tau_vs_F_pooled([one])
+    assert fit.gamma is None and "too few" in fit.message
