@@ -330,6 +330,19 @@ def pool(results: Sequence[AgingResult]) -> AgingResult:
     return fit_aging(res)
 
 
+def interpolate_tau(t_w: ArrayLike, tau: ArrayLike, at: float) -> float | None:
+    """``tau`` at ``at`` by log-log interpolation of the measured ``tau(t_w)``; ``None``
+    outside the measured ``t_w > 0`` (no extrapolation)."""
+    t = np.asarray(t_w, float)
+    y = np.asarray(tau, float)
+    ok = (t > 0) & np.isfinite(y) & (y > 0)
+    t, y = t[ok], y[ok]
+    if t.size == 0 or not t.min() <= at <= t.max():
+        return None
+    o = np.argsort(t)
+    return float(np.exp(np.interp(np.log(at), np.log(t[o]), np.log(y[o]))))
+
+
 def power_law_by_decade(tw: ArrayLike, tau: ArrayLike, tau_err: ArrayLike
                         ) -> list[tuple[int, int, fits.FitResult | None]]:
     """``tau = A t_w^beta`` fitted within each decade of ``t_w`` apart.

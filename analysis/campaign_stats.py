@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 from taplab.analysis import replica_stats as rs
-from taplab.analysis.model_compare import smoothed_F
+from taplab.analysis.model_compare import MIN_LN_F_RANGE, smoothed_F
 
 
 def mean_after(t_w: ArrayLike, values: ArrayLike, t_min: float) -> float | None:
@@ -26,18 +26,6 @@ def mean_after(t_w: ArrayLike, values: ArrayLike, t_min: float) -> float | None:
     v = np.asarray(values, float)
     ok = (t >= t_min) & np.isfinite(v)
     return float(v[ok].mean()) if ok.any() else None
-
-
-def interpolate_log(t_w: ArrayLike, tau: ArrayLike, at: float) -> float | None:
-    """``tau`` at ``at`` by log-log interpolation, ``None`` outside the measured ``t_w``."""
-    t = np.asarray(t_w, float)
-    y = np.asarray(tau, float)
-    ok = (t > 0) & np.isfinite(y) & (y > 0)
-    t, y = t[ok], y[ok]
-    if t.size == 0 or not t.min() <= at <= t.max():
-        return None
-    o = np.argsort(t)
-    return float(np.exp(np.interp(math.log(at), np.log(t[o]), np.log(y[o]))))
 
 
 def paired(knob: dict[int, float | None], base: dict[int, float | None]
@@ -70,8 +58,11 @@ class PooledPowerLaw:
 
     def as_dict(self) -> dict:
         ci = self.ci95
+        weak = self.ln_F_range is None or self.ln_F_range < MIN_LN_F_RANGE
         return {"gamma": self.gamma, "gamma_err": self.gamma_err, "gamma_ci95": ci,
-                "holds": None if ci is None else bool(ci[0] <= 1 <= ci[1]),
+                # with F changing by less than the one-pack test's factor, tau = const and
+                # tau ~ 1/F cannot be told apart
+                "holds": None if ci is None or weak else bool(ci[0] <= 1 <= ci[1]),
                 "n_points": self.n_points, "n_packs": self.n_packs,
                 "reduced_chi2": self.reduced_chi2, "ln_F_range": self.ln_F_range,
                 "message": self.message}
@@ -125,13 +116,16 @@ def tau_vs_F_pooled(packs: Sequence[tuple[ArrayLike, ArrayLike, ArrayLike, Array
     A[np.arange(n), g.astype(int)] = 1.0
     A[:, -1] = -x
     sw = np.sqrt(w)
+    if spread_lnF < 1e-9 or np.linalg.matrix_rank(A * sw[:, None]) < n_packs + 1:
+        return PooledPowerLaw(None, None, n, n_packs, None, spread_lnF,
+                              "F does not vary within the packs: no exponent")
     coef, *_ = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)
     resid = (y - A @ coef) * sw
     chi2 = float(resid @ resid) / dof
-    try:
-        cov = np.linalg.inv((A * w[:, None]).T @ A)
-    except np.linalg.LinAlgError:
-        return PooledPowerLaw(None, None, n, n_packs, chi2, spread_lnF,
-                              "F does not vary within the packs: no exponent")
+    cov = np.linalg.inv((A * w[:, None]).T @ A)
     err = math.sqrt(max(cov[-1, -1], 0.0) * max(1.0, chi2))
-    return PooledPowerLaw(float(coef[-1]), err, n, n_packs, chi2, spread_lnF)
+    message = None
+    if spread_lnF < MIN_LN_F_RANGE:
+        message = (f"F varies by a factor {math.exp(spread_lnF):.2f} at most within a pack "
+                   f"(< {math.exp(MIN_LN_F_RANGE):.0f}): a weak lever arm")
+    return PooledPowerLaw(float(coef[-1]), err, n, n_packs, chi2, spread_lnF, message)

@@ -1,10 +1,9 @@
 """``taplab fit RUN``: synthetic MSDWS, aging exponents, compaction laws and the trap model.
 
 The work is :func:`taplab.analysis.pipeline.fit.fit_run` (one run),
-:func:`taplab.analysis.pipeline.fit_sweep.fit_sweep` (a sweep directory),
 :func:`taplab.analysis.pipeline.fit_replicas.fit_replica_set` (a replica set) and
-:func:`taplab.analysis.pipeline.fit_replica_sweep.fit_replica_sweep` (a sweep of replica
-sets); this module parses the options and prints.
+:func:`taplab.analysis.pipeline.fit_sweep.fit_sweep` (a sweep, whose members are runs or
+replica sets); this module parses the options and prints.
 """
 
 from __future__ import annotations
@@ -14,7 +13,6 @@ from pathlib import Path
 
 from taplab.analysis.dws import DEFAULT_L_OVER_LSTAR, HENE_WAVELENGTH, WATER_INDEX
 from taplab.analysis.pipeline.fit import FitOptions, describe, fit_run
-from taplab.analysis.pipeline.fit_replica_sweep import describe_replica_sweep, fit_replica_sweep
 from taplab.analysis.pipeline.fit_replicas import describe_replica_set, fit_replica_set
 from taplab.analysis.pipeline.fit_sweep import describe_sweep, fit_sweep
 from taplab.workflow import replicas, sweeps
@@ -94,11 +92,7 @@ def main(args: argparse.Namespace) -> int:
         for line in describe_replica_set(fit_replica_set(args.run, opts, progress=print)):
             print(line)
         return 0
-    if sweeps.replica_sets(args.run):
-        for line in describe_replica_sweep(fit_replica_sweep(args.run, opts, progress=print)):
-            print(line)
-        return 0
-    if sweeps.members(args.run):
+    if sweeps.replica_sets(args.run) or sweeps.members(args.run):
         out = fit_sweep(args.run, opts, progress=print)
         for line in describe_sweep(out):
             print(line)

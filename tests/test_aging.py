@@ -340,7 +340,7 @@ def test_cli_fit_of_a_sweep_fits_every_member_and_draws_them_together(tmp_path, 
 
 
 def test_tau_at_a_common_waiting_time_interpolates_a_power_law_exactly():
-    from taplab.analysis.pipeline.fit_sweep import tau_at
+    from taplab.analysis.pipeline.packs import tau_at
 
     tab = {"t_w": [0, 1, 4, 16, 64], "tau": [3.0] + [2 * t**1.2 for t in (1, 4, 16, 64)]}
     assert tau_at(tab, 10) == pytest.approx(2 * 10**1.2, rel=1e-12)

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from taplab.analysis import campaign_stats as cs
+from taplab.analysis.aging import interpolate_tau
 
 
 def test_paired_differences_and_their_sem():
@@ -25,8 +26,8 @@ def test_late_mean_and_log_interpolation():
     assert cs.mean_after([0, 10], [1, 2], 50) is None
     # tau = 3 t_w^1.2 is exact under log-log interpolation
     t = np.array([4.0, 16.0, 64.0])
-    assert cs.interpolate_log(t, 3 * t**1.2, 10.0) == pytest.approx(3 * 10**1.2, rel=1e-12)
-    assert cs.interpolate_log(t, 3 * t**1.2, 100.0) is None
+    assert interpolate_tau(t, 3 * t**1.2, 10.0) == pytest.approx(3 * 10**1.2, rel=1e-12)
+    assert interpolate_tau(t, 3 * t**1.2, 100.0) is None
 
 
 def _window_mean(tw, F, at, width=2**0.5):

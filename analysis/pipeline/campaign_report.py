@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from taplab.analysis import campaign_stats as cs
 from taplab.analysis import replica_stats as rs
+from taplab.analysis.aging import interpolate_tau
 from taplab.analysis.pipeline import campaign_page
 from taplab.analysis.pipeline.campaign_packs import CellRecords, by_cell, pack_of_record
 from taplab.analysis.pipeline.fit import fmt
@@ -115,7 +116,7 @@ def _pack_numbers(p: Pack) -> dict[str, float | None]:
         "beta": v["beta"], "alpha": v["alpha"], "F_late": late,
         "F1nm_late": None if slip is None else cs.mean_after(p.F_t_w, slip, LATE_TW)}
     for t in TW_PAIRED:
-        tau = cs.interpolate_log(v["tau"].get("t_w", []), v["tau"].get("tau", []), t)
+        tau = interpolate_tau(v["tau"].get("t_w", []), v["tau"].get("tau", []), t)
         out[f"tau{t}"] = tau
         out[f"ln_tau{t}"] = None if tau is None else float(np.log(tau))
     return out

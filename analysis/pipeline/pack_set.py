@@ -33,8 +33,14 @@ from taplab.analysis import aging
 from taplab.analysis import replica_stats as rs
 from taplab.analysis.figures import replicas as figs
 from taplab.analysis.pipeline.fit import aging_block, fmt
-from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, tau_at
-from taplab.analysis.pipeline.packs import SCALARS, Pack, fit_values, member_row
+from taplab.analysis.pipeline.packs import (
+    SCALARS,
+    TW_COMPARE,
+    Pack,
+    fit_values,
+    member_row,
+    tau_at,
+)
 from taplab.workflow.errors import TaplabError
 
 FIGURES = ("replicas_yield_fraction.png", "replicas_fit_tau_tw.png", "replicas_compaction.png")
@@ -82,7 +88,7 @@ def aggregate(rows: list[dict[str, Any]], runs: list[Pack],
     Parameters
     ----------
     rows
-        :func:`~taplab.analysis.pipeline.replica_data.member_row` of every replica.
+        :func:`~taplab.analysis.pipeline.packs.member_row` of every pack.
     runs
         The replicas whose run could be read (their F per tap).
     fits
@@ -133,7 +139,7 @@ def tau_common(tables: list[dict[str, Any]]) -> rs.CurveSpread:
     """Mean and sem of tau over packs at every t_w > 0 that any pack measured.
 
     Each pack's tau(t_w) is interpolated log-log at those t_w
-    (:func:`~taplab.analysis.pipeline.fit_sweep.tau_at`: none outside its own range), so a
+    (:func:`~taplab.analysis.pipeline.packs.tau_at`: none outside its own range), so a
     t_w where one pack's fit failed still gets that pack's interpolated value.
     """
     grid = sorted({float(t) for tab in tables for t, v in zip(tab.get("t_w", []),

@@ -20,13 +20,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from taplab.analysis.aging import interpolate_tau
 from taplab.analysis.compaction import phi_column, phi_s
-from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, tau_at
 from taplab.workflow import replicas
 from taplab.workflow.errors import ConfigError, DataError
 from taplab.workflow.layout import RunLayout
 from taplab.workflow.rundata import RunData
 from taplab.workflow.rundir import holder
+
+#: Waiting times at which packs' tau are compared (a sweep's rows, a set's means).
+TW_COMPARE = (10, 100)
 
 #: Scalars of one replica averaged over the set: (key in fit.json, what it is).
 SCALARS: tuple[tuple[str, str], ...] = (
@@ -192,6 +195,36 @@ def pack_of_rows(rows_all: list[dict[str, Any]], taps: dict[str, np.ndarray] | N
         phi_n=np.arange(1, phi.size + 1, dtype=float), phi=phi, column=col,
         n_probe=None if first is None else first, notes=notes,
         F_by_slip=slip_columns(rows, keep), label=label)
+
+
+def tau_at(tab: dict, tw: float) -> float | None:
+    """tau at ``tw`` of a fit's tau table (log-log interpolation; None outside its t_w)."""
+    return interpolate_tau(tab.get("t_w", []), tab.get("tau", []), tw)
+
+
+def sweep_row(member: Path, label: str, fit: dict) -> dict:
+    """The row of ``SWEEP/fit.json`` of one member from its own fit (as :func:`fit_run` returns).
+
+    phi_s, alpha and beta with their 95 % intervals, how many tau were measured and how many
+    lie beyond the longest lag, tau at :data:`TW_COMPARE`, and the trap model's x.
+    """
+    trap = fit.get("trap_model", {})
+    row = {"run": str(member), "label": label, "phi_s": fit.get("phi_s"),
+           "n_rest_states": fit.get("n_rest_states"),
+           "dsigma_over_sigma0": trap.get("dsigma_over_sigma0"),
+           "dsigma_over_sigma0_ci95": trap.get("dsigma_over_sigma0_ci95")}
+    for key in ("alpha", "beta"):
+        b = fit.get(key) or {}
+        row[key] = b.get("value")
+        row[f"{key}_ci95"] = b.get("ci95")
+    tab = fit.get("tau", {})
+    row["n_tau"] = len(tab.get("t_w", []))
+    row["n_tau_beyond_longest_lag"] = sum(
+        1 for tau, lag in zip(tab.get("tau", []), tab.get("max_lag", []), strict=False)
+        if tau > lag)
+    # tau at common waiting times: the paper finds tau(t_w) "rather insensitive to phi_s"
+    row["tau_at_tw"] = {str(t): tau_at(tab, t) for t in TW_COMPARE}
+    return row
 
 
 def fit_values(fit: dict[str, Any] | None) -> dict[str, Any]:

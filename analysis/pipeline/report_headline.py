@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 from taplab.analysis.compaction import phi_column
 from taplab.analysis.compaction import phi_s as phi_s_of
-from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, tau_at
 from taplab.analysis.pipeline.numtext import interval, is_number, num
+from taplab.analysis.pipeline.packs import TW_COMPARE, tau_at
 from taplab.analysis.pipeline.report_numbers import (
     AGGREGATE_NAMES,
     Row,

@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from taplab.analysis.pipeline.fit_sweep import TW_COMPARE
 from taplab.analysis.pipeline.numtext import is_number, num
+from taplab.analysis.pipeline.packs import TW_COMPARE
 
 NOT_MEASURED = "not measured"
 

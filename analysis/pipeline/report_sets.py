@@ -19,8 +19,8 @@ from typing import Any
 from urllib.parse import quote
 
 from taplab.analysis.pipeline import report_replicas
-from taplab.analysis.pipeline.fit_sweep import TW_COMPARE, member_row
 from taplab.analysis.pipeline.numtext import interval, num
+from taplab.analysis.pipeline.packs import TW_COMPARE, sweep_row
 from taplab.analysis.pipeline.report_data import ReportData, collect
 from taplab.analysis.pipeline.report_figures import find_figures
 from taplab.analysis.pipeline.report_headline import run_headline
@@ -168,7 +168,7 @@ def set_page(root: Path, report_name: str, notes: Iterable[str] = ()) -> Page:
         parts.append(headline_html(groups, f"this {kind}"))
     rows = fit.get("members") if isinstance(fit.get("members"), list) else None
     if rows is None:  # not fitted as a set: the members' own fits, where they have one
-        rows = [member_row(m, sweeps.label(m), d.fit) for m, d, _ in data if d and d.fit]
+        rows = [sweep_row(m, sweeps.label(m), d.fit) for m, d, _ in data if d and d.fit]
         if not fit:
             page.notes.append(f"no fit.json of the {kind}: run taplab fit {root} (the table "
                               "shows the members' own fits)")
