@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -20,12 +23,23 @@ BATCH = Path(__file__).parents[1] / "benchmarks" / "cluster" / "campaign.slurm"
 
 pytestmark = pytest.mark.liggghts
 
+KILLED_CELL = """
+[[cells]]
+name = "dt0.2"
+protocol = "tiny-aging.toml"
+base = "base"
+set = { "stages[3:].dt_fraction" = 0.2 }
+packs = 2
+priority = 3
+"""
+
 
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory, liggghts_bin) -> dict[str, Path]:
     """The tiny campaign's base cell (2 packs side by side), run into a fresh ledger."""
     root = tmp_path_factory.mktemp("campaign")
-    shutil.copy(DATA / "tiny.toml", root / "tiny.toml")
+    # the test file's campaign, with one more knob for the test of a killed run
+    (root / "tiny.toml").write_text((DATA / "tiny.toml").read_text() + KILLED_CELL)
     shutil.copy(DATA / "tiny-aging.toml", root / "tiny-aging.toml")
     where = {"file": root / "tiny.toml", "ledger": root / "ledger", "runs": root / "runs"}
     code = main(["campaign", "run", str(where["file"]), "--cell", "base", "--budget", "1h",
@@ -72,12 +86,13 @@ def test_the_speckle_is_computed_again_from_the_records_states(campaign):
 def test_status_json_has_the_documented_keys(campaign, capsys):
     assert main(["campaign", "status", str(campaign["file"]), "--json", *_args(campaign)]) == 0
     st = json.loads(capsys.readouterr().out)
-    base, knob = st["cells"]
+    base, knob, _ = st["cells"]
     for key in ("name", "packs_wanted", "packs_done", "packs_passing", "n_particles",
                 "gentle_taps", "particle_steps_done", "particle_steps_left"):
         assert key in base
     assert (base["packs_wanted"], base["packs_done"], base["particle_steps_left"]) == (2, 2, 0)
     assert (knob["name"], knob["packs_done"]) == ("dt0.3", 0) and knob["particle_steps_left"] > 0
+    assert [c["name"] for c in st["cells"]] == ["base", "dt0.3", "dt0.2"]
     for r in st["records"]:
         assert set(r) >= {"cell", "pack", "seed", "commit", "n_particles", "gentle_taps",
                           "controls_passed"}
@@ -113,6 +128,7 @@ def test_a_pack_the_budget_cannot_hold_is_not_started(campaign, capsys):
                  *_args(campaign)]) == 0
     out = capsys.readouterr().out
     assert "tiny/dt0.3/pack=1: not started: estimated" in out
+    assert "tiny/dt0.2/pack=1: not started: estimated" in out
     assert "0 pack(s) recorded" in out
     assert not (campaign["runs"] / "tiny" / "dt0.3").exists()
 
@@ -145,3 +161,39 @@ def test_a_job_array_runs_a_cell_and_the_report_reads_its_records(campaign, tmp_
     # the knob changes the probe only: its cost is the probe's, at about half the steps
     assert 0.3 < paired["cost_ratio"] < 0.7
     assert (tmp_path / "report" / "report.html").stat().st_size > 10_000
+
+
+def test_a_killed_campaign_run_keeps_what_finished_and_resumes(campaign, capsys):
+    """SIGKILL while the second pack runs: the first pack's record stays whole, the second
+    pack resumes from its run directory and is recorded by the next run."""
+    cmd = [str(Path(sys.executable).with_name("taplab")), "campaign", "run",
+           str(campaign["file"]), "--cell", "dt0.2", "--jobs", "1", "--budget", "1h",
+           *_args(campaign)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    seg = campaign["runs"] / "tiny" / "dt0.2" / "replica=2" / "stages"
+    try:
+        for line in proc.stdout:
+            if "dt0.2/pack=2: starting" in line:
+                break
+        # kill once pack 2 has finished a segment of its own (its stage 3 or 4)
+        for _ in range(600):
+            if any(seg.glob("0[34]-*/seg*/record.json")):
+                break
+            time.sleep(0.2)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    kept = {p: p.stat().st_mtime_ns for p in seg.glob("*/seg*/record.json")}
+    assert kept
+    recs = [r for r in ledger.read_records(campaign["ledger"], "tiny") if r.cell == "dt0.2"]
+    assert [r.pack for r in recs] == [1]
+    recs[0].arrays()  # whole: its arrays match the digest the JSON holds
+    assert not [p for p in campaign["ledger"].rglob("*") if p.name.startswith(".")]
+    assert main(["campaign", "run", str(campaign["file"]), "--cell", "dt0.2", "--budget",
+                 "1h", *_args(campaign)]) == 0
+    out = capsys.readouterr().out
+    assert "1 pack(s) to run" in out and "dt0.2/pack=2: record new" in out
+    assert "dt0.2/pack=1" not in out.split("pack(s) to run", 1)[1]
+    # the finished segments were not computed again
+    assert {p: p.stat().st_mtime_ns for p in kept} == kept
