@@ -53,18 +53,21 @@ class Task:
     particle_steps: float  # the whole pack's, estimated
     done_steps: float = 0.0  # what its run directory already holds
     estimate: str = "plan"  # "records" or "plan"
+    finished: bool = False  # its run directory holds a complete run: only the record is left
 
     @property
     def left_steps(self) -> float:
-        return max(0.0, self.particle_steps - self.done_steps)
+        return 0.0 if self.finished else max(0.0, self.particle_steps - self.done_steps)
 
     @property
     def name(self) -> str:
         return f"{self.campaign.name}/{self.cell.name}/pack={self.pack}"
 
     @property
-    def order(self) -> tuple[int, int, int]:
-        return (self.cell.priority, self.pack, self.campaign.index(self.cell.name))
+    def order(self) -> tuple[int, bool, int, int]:
+        # a finished run only needs its record: it goes first within its priority
+        return (self.cell.priority, not self.finished, self.pack,
+                self.campaign.index(self.cell.name))
 
 
 def parse_duration(text: str) -> float:
@@ -97,6 +100,14 @@ def done_in_run_dir(out: Path, n_particles: int) -> float:
             continue
         total += sum(t.get("steps", 0) for t in taps if t.get("index", 0) > 0)
     return float(n_particles) * total
+
+
+def is_complete(out: Path) -> bool:
+    """Whether a run directory's summary says its run is complete."""
+    try:
+        return store.read_json(Path(out) / SUMMARY).get("status") == "complete"
+    except (OSError, ValueError):
+        return False
 
 
 def speed_of_runs(runs_root: Path) -> float | None:
@@ -177,7 +188,8 @@ def missing(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path
                 continue
             out = cp.pack_dir(runs_root, camp, c.name, k)
             tasks.append(Task(camp, c, k, proto, out, decks, est,
-                              done_in_run_dir(out, cp.n_particles(proto)), how))
+                              done_in_run_dir(out, cp.n_particles(proto)), how,
+                              finished=is_complete(out)))
     return sorted(tasks, key=lambda t: t.order)
 
 
