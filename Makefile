@@ -40,16 +40,16 @@ demo: setup
 	@echo "demo finished: $(DEMO_OUT)/report.html, $(DEMO_OUT)/summary.json, $(DEMO_OUT)/figures/"
 
 test: setup
-	$(BIN)/ruff check workflow analysis tests benchmarks
+	$(BIN)/ruff check workflow analysis api tests benchmarks
 	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q --durations=12
 
 # The fast tier (docs/testing.md): no LIGGGHTS, no rendering, nothing marked slow.
 test-fast: setup
-	$(BIN)/ruff check workflow analysis tests benchmarks
+	$(BIN)/ruff check workflow analysis api tests benchmarks
 	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q -m "not liggghts and not render and not slow"
 
 lint: setup
-	$(BIN)/ruff check workflow analysis tests benchmarks
+	$(BIN)/ruff check workflow analysis api tests benchmarks
 
 # the quick benchmarks (minutes); the DEM physics ones take hours: make bench-physics
 QUICK_BENCH := bench_trap_model bench_dumps bench_render

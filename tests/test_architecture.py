@@ -19,6 +19,11 @@
    itself and ``taplab.workflow.errors``; matplotlib only in ``trap/figures.py``.
 7. No module is over :data:`MAX_LINES` lines (:data:`TOO_LONG_FOR_NOW` aside).
 8. The ``cmd_*`` modules hold no classes: argparse and printing only.
+9. ``workflow`` and ``analysis`` never import the top-level package ``taplab`` (``api/``, the
+   public face of the library for Python users), which sits on top of both.
+
+The modules of ``api/`` (the package ``taplab`` itself) are held to rules 2-5 and 7 like the
+others. Imports under ``if TYPE_CHECKING:`` never run: rule 5 does not apply to them.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = {"workflow": "taplab.workflow", "analysis": "taplab.analysis"}
+PACKAGES = {"workflow": "taplab.workflow", "analysis": "taplab.analysis", "api": "taplab"}
 
 #: Third-party packages whose import is deferred into the functions that need them.
 HEAVY = {"h5py", "pyvista", "vtk", "vtkmodules", "matplotlib", "scipy", "pandas", "meshio",
@@ -72,7 +77,7 @@ def _dotted(rel: Path) -> str:
     parts = list(rel.with_suffix("").parts)
     if parts[0] not in PACKAGES:
         return ""
-    parts[0] = PACKAGES[parts[0]]
+    parts[0:1] = PACKAGES[parts[0]].split(".")
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
@@ -89,17 +94,31 @@ def _load(where: tuple[str, ...]) -> list[Module]:
     return out
 
 
-PACKAGE_MODULES = _load(("workflow", "analysis"))
+PACKAGE_MODULES = _load(("workflow", "analysis", "api"))
 ALL_MODULES = PACKAGE_MODULES + _load(("tests", "benchmarks"))
 
 
-def _imports(mod: Module) -> list[tuple[ast.stmt, str, list[str], bool]]:
-    """Every import: (node, absolute module, imported names, inside a function)."""
+#: Where an import statement runs: at import time, inside a function, or never (type hints).
+TOP, FUNCTION, TYPING = "top", "function", "typing"
+
+
+def _type_checking(node: ast.AST) -> bool:
+    """``if TYPE_CHECKING:`` (or ``typing.TYPE_CHECKING``)."""
+    if not isinstance(node, ast.If):
+        return False
+    t = node.test
+    return ((isinstance(t, ast.Name) and t.id == "TYPE_CHECKING")
+            or (isinstance(t, ast.Attribute) and t.attr == "TYPE_CHECKING"))
+
+
+def _imports(mod: Module) -> list[tuple[ast.stmt, str, list[str], str]]:
+    """Every import: (node, absolute module, imported names, where it runs: TOP, FUNCTION or
+    TYPING)."""
     if mod.rel in _IMPORTS:
         return _IMPORTS[mod.rel]
-    out: list[tuple[ast.stmt, str, list[str], bool]] = []
+    out: list[tuple[ast.stmt, str, list[str], str]] = []
 
-    def visit(node: ast.AST, lazy: bool) -> None:
+    def visit(node: ast.AST, lazy: str) -> None:
         for n in ast.iter_child_nodes(node):
             if isinstance(n, ast.Import):
                 out.extend((n, a.name, [], lazy) for a in n.names)
@@ -112,15 +131,20 @@ def _imports(mod: Module) -> list[tuple[ast.stmt, str, list[str], bool]]:
                     pkg = pkg[: len(pkg) - (n.level - 1)]
                     base = ".".join(pkg + ([base] if base else []))
                 out.append((n, base, [a.name for a in n.names], lazy))
-            visit(n, lazy or isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef,
-                                            ast.Lambda)))
+            if lazy == TOP and _type_checking(n):
+                visit(n, TYPING)
+            elif lazy == TOP and isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef,
+                                                ast.Lambda)):
+                visit(n, FUNCTION)
+            else:
+                visit(n, lazy)
 
-    visit(mod.tree, False)
+    visit(mod.tree, TOP)
     _IMPORTS[mod.rel] = out
     return out
 
 
-_IMPORTS: dict[str, list[tuple[ast.stmt, str, list[str], bool]]] = {}
+_IMPORTS: dict[str, list[tuple[ast.stmt, str, list[str], str]]] = {}
 
 
 def _targets(module: str, names: list[str]) -> list[str]:
@@ -146,6 +170,29 @@ def test_workflow_never_imports_analysis() -> None:
            for n, module, _names, _lazy in _imports(m)
            if module == "taplab.analysis" or module.startswith("taplab.analysis.")]
     assert bad == [], "workflow imports analysis:\n" + "\n".join(bad)
+
+
+#: The modules of the public face (``api/``, the package ``taplab`` itself).
+API_MODULES = {m.name for m in PACKAGE_MODULES if m.rel.startswith("api/")}
+#: What ``from taplab import ...`` may take without importing the public face's modules.
+SUBPACKAGES = {"workflow", "analysis", "inputs"}
+
+
+def test_workflow_and_analysis_never_import_the_public_face() -> None:
+    assert "taplab" in API_MODULES and len(API_MODULES) > 1, "api/ is not scanned"
+    bad = []
+    for m in PACKAGE_MODULES:
+        if m.rel.startswith("api/"):
+            continue
+        for n, module, names, _ in _imports(m):
+            if module == "taplab":
+                hit = isinstance(n, ast.Import) or any(x not in SUBPACKAGES for x in names)
+            else:
+                hit = module in API_MODULES
+            if hit:
+                bad.append(_where(m, n))
+    assert bad == [], ("workflow or analysis imports the top-level taplab package (api/), "
+                       "which sits on top of both:\n" + "\n".join(bad))
 
 
 def test_cli_lists_every_command_and_fails_loudly_on_a_missing_one(
@@ -275,7 +322,7 @@ def test_in_function_imports_are_heavy_third_party_packages_only() -> None:
     bad = []
     for m in PACKAGE_MODULES:
         for n, module, _names, lazy in _imports(m):
-            if not lazy:
+            if lazy != FUNCTION:
                 continue
             top = module.split(".")[0]
             line = m.lines[n.lineno - 1] + m.lines[n.lineno - 2]
@@ -289,7 +336,7 @@ def test_in_function_imports_are_heavy_third_party_packages_only() -> None:
 
 def test_the_heaviest_packages_are_imported_in_functions_only() -> None:
     bad = [_where(m, n) for m in PACKAGE_MODULES for n, module, _names, lazy in _imports(m)
-           if not lazy and module.split(".")[0] in DEFERRED]
+           if lazy == TOP and module.split(".")[0] in DEFERRED]
     assert bad == [], ("module-level import of a package that every command (and taplab "
                        "--help) would then pay for:\n" + "\n".join(bad))
 
