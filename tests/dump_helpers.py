@@ -7,7 +7,10 @@ kept, their names or where the file ends change.
 from __future__ import annotations
 
 import gzip
+import json
 from pathlib import Path
+
+from taplab.workflow.cli import main
 
 
 def read_lines(src: Path) -> list[str]:
@@ -67,3 +70,18 @@ def snapshots(src: Path, dst: Path, keep) -> Path:
     spans = enumerate(zip(starts, ends, strict=True))
     dst.write_text("".join("".join(lines[a:b]) for i, (a, b) in spans if i in keep))
     return dst
+
+
+def run(capsys, *args):
+    """``taplab contacts ARGS``: (exit code, stdout, stderr), never a traceback."""
+    rc = main(["contacts", *map(str, args)])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err
+    return rc, out, err
+
+
+def rows(capsys, *args):
+    """The rows ``taplab contacts ARGS --json`` prints (exit 0), and its stderr."""
+    rc, out, err = run(capsys, *args, "--json")
+    assert rc == 0, err
+    return json.loads(out), err

@@ -9,19 +9,17 @@ exit code 2 and a message naming the file, the snapshot, the line and the field.
 
 from __future__ import annotations
 
-import json
 import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
-from dump_helpers import cut, read_lines, renamed, subset
+from dump_helpers import cut, read_lines, renamed, rows, run, subset
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from taplab.analysis import contact_radii as R
 from taplab.analysis.contacts import Material, contact_forces, pair_effective_radius
-from taplab.workflow.cli import main
 from taplab.workflow.dumps import iter_local
 
 DATA = Path(__file__).parent / "data" / "contacts"
@@ -33,19 +31,6 @@ PAIRS = DATA / "pairs.dump.gz"
 #: the columns of taplab's own decks (pos id force_normal force_tangential history delta),
 #: taken from the dumps of poly.in's compute with every keyword
 PLAIN = [f"c_pc[{k}]" for k in (*range(1, 7), 13, 14, 15, *range(19, 25), 34, 35, 36, 38)]
-
-
-def run(capsys, *args):
-    rc = main(["contacts", *map(str, args)])
-    out, err = capsys.readouterr()
-    assert "Traceback" not in err
-    return rc, out, err
-
-
-def rows(capsys, *args):
-    rc, out, err = run(capsys, *args, "--json")
-    assert rc == 0, err
-    return json.loads(out), err
 
 
 @pytest.fixture

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import gzip
-import json
 import re
 import shutil
 import subprocess
@@ -23,10 +22,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dump_helpers import cut, read_lines, snapshots, subset
+from dump_helpers import cut, read_lines, rows, run, snapshots, subset
 from taplab.analysis import contact_checks
 from taplab.analysis.contacts import Material
-from taplab.workflow.cli import main
 from taplab.workflow.dumps import iter_custom, iter_local
 
 DATA = Path(__file__).parent / "data" / "contacts"
@@ -39,19 +37,6 @@ ISSUE_COLUMNS = [f"c_pc[{k}]" for k in range(1, 24)]
 E, NU, MU = 5e6, 0.45, 0.5  # damped.in
 MAT = ["--friction", str(MU), "--youngs-modulus", str(E), "--poisson", str(NU)]
 STEPS = [45000, 50000, 55000, 85000]  # three growing states, then settled
-
-
-def run(capsys, *args):
-    rc = main(["contacts", *map(str, args)])
-    out, err = capsys.readouterr()
-    assert "Traceback" not in err
-    return rc, out, err
-
-
-def rows(capsys, *args):
-    rc, out, err = run(capsys, *args, "--json")
-    assert rc == 0, err
-    return json.loads(out), err
 
 
 def material(e: float = E) -> list[str]:
