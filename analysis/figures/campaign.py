@@ -17,7 +17,8 @@ from taplab.analysis.figures.fit import PAPER_ALPHA, PAPER_BETA
 
 
 def tau_bands(cells: Sequence[dict[str, Any]], path: Path, title: str = "") -> Path:
-    """Every cell's mean tau(t_w) over its passing packs, ± one sem (the paper's Fig. 3)."""
+    """Every cell's mean tau(t_w) over its passing packs, ± one sem (the paper's Fig. 3),
+    drawn at the t_w where each of those packs measured tau (interpolated between its own)."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4.4))
     drawn = False
@@ -25,7 +26,9 @@ def tau_bands(cells: Sequence[dict[str, Any]], path: Path, title: str = "") -> P
         t = np.asarray(c["tau"]["t_w"], float)
         m = np.asarray(c["tau"]["mean"], float)
         s = np.asarray(c["tau"]["sem"], float)
-        ok = (t > 0) & np.isfinite(m) & (m > 0)
+        n = np.asarray(c["tau"]["n"], int)
+        # only where every pack has a tau: a mean whose packs change along the curve jumps
+        ok = (t > 0) & np.isfinite(m) & (m > 0) & (n == (n.max() if n.size else 0))
         if not ok.any():
             continue
         color = f"C{i % 10}"

@@ -24,7 +24,8 @@ from taplab.workflow import store
 
 CAPTIONS = {
     "campaign_tau_tw.png": "tau(t_w) of every cell: mean ± sem over the packs that pass every "
-                           "control (the paper's Fig. 3 for the fig3 campaign)",
+                           "control, where each of them has a tau (the paper's Fig. 3 for the "
+                           "fig3 campaign)",
     "campaign_cells_tau.png": "tau(t_w) of each cell: every pack (thin) and the mean ± sem",
     "campaign_exponents.png": "alpha and beta per cell, mean ± sem over passing packs (x: all "
                               "packs), beside the paper's",
