@@ -156,8 +156,8 @@ def test_a_job_array_runs_a_cell_and_the_report_reads_its_records(campaign, tmp_
                                        tmp_path / "report")
     cells = {c["name"]: c for c in out["json"]["cells"]}
     assert (cells["base"]["n_packs"], cells["dt0.3"]["n_packs"]) == (2, 2)
-    (paired,) = out["json"]["paired"]
-    assert paired["cell"] == "dt0.3" and paired["base"] == "base"
+    paired = next(p for p in out["json"]["paired"] if p["cell"] == "dt0.3")
+    assert paired["base"] == "base"
     # the knob changes the probe only: its cost is the probe's, at about half the steps
     assert 0.3 < paired["cost_ratio"] < 0.7
     assert (tmp_path / "report" / "report.html").stat().st_size > 10_000
