@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import re
 import statistics
-import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
@@ -239,7 +238,6 @@ def run(tasks: Sequence[Task], budget_s: float, jobs: int, np_ranks: int,
     t0 = time.monotonic()
     pending = list(tasks)
     out = Schedule()
-    lock = threading.Lock()
 
     def one(task: Task) -> Outcome:
         opts = RunOptions(np=np_ranks, binary=binary, progress=False,
@@ -281,8 +279,7 @@ def run(tasks: Sequence[Task], budget_s: float, jobs: int, np_ranks: int,
                 finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
                 for f in finished:
                     running.pop(f)
-                    with lock:
-                        out.outcomes.append(f.result())
+                    out.outcomes.append(f.result())
     left = budget_s - (time.monotonic() - t0)
     for t in pending:
         est = t.left_steps / speed()
