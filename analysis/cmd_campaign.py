@@ -95,7 +95,8 @@ def status_command(args: argparse.Namespace) -> int:
     _ranks(args)
     camp = cp.read(args.name)
     root = ledger.root_dir(args.ledger)
-    st = cr.status(camp, ledger.read_records(root, camp.name), args.runs, args.np)
+    st = cr.status(camp, ledger.read_records(root, camp.name), args.runs, args.np,
+                   ledger.read_all(root))
     if args.json:
         print(json.dumps(store.jsonable(st), indent=1))
         return 0

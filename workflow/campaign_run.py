@@ -299,15 +299,18 @@ def hours(seconds: float) -> str:
 
 
 def status(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path,
-           np_ranks: int = 1) -> dict[str, Any]:
+           np_ranks: int = 1, machine_records: Sequence[ledger.Record] | None = None
+           ) -> dict[str, Any]:
     """Each cell's packs wanted, done and passing, its particle-steps done and left, and the
     time left here; and every record. The keys of ``taplab campaign status --json``.
 
     A pack is done when it has a record on the decks today's code renders for its cell; the
     records on other decks are counted apart (``packs_on_other_decks``): the cell's statistics
-    do not pool them with today's.
+    do not pool them with today's. ``machine_records`` (default ``records``) are those the
+    speed here is read from: a machine's speed is every campaign's.
     """
-    speed, speed_from = speed_here(records, runs_root)
+    speed, speed_from = speed_here(records if machine_records is None else machine_records,
+                                   runs_root)
     cells = []
     for c in camp.cells:
         base = camp.base_protocol(c)

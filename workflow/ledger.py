@@ -282,6 +282,16 @@ def read_records(root: Path, campaign: str) -> list[Record]:
     return out
 
 
+def read_all(root: Path) -> list[Record]:
+    """Every record of every campaign in the ledger (for what is a machine's, not a cell's:
+    its speed)."""
+    base = Path(root)
+    if not base.is_dir():
+        return []
+    return [r for d in sorted(p for p in base.iterdir() if p.is_dir())
+            for r in read_records(base, d.name)]
+
+
 @dataclass(frozen=True)
 class Written:
     """What :func:`write_record` did: ``"new"``, ``"same"`` (an equal record was there) or

@@ -63,7 +63,8 @@ def run_campaigns(names: Sequence[str], budget_s: float, ledger_root: Path, runs
         raise InputError("--jobs", jobs, "an integer >= 1")
     if np_ranks < 1:
         raise InputError("--np", np_ranks, "an integer >= 1")
-    tasks, records = tasks_of(names, ledger_root, runs_root, np_ranks, cell, pack)
+    tasks, _ = tasks_of(names, ledger_root, runs_root, np_ranks, cell, pack)
+    records = ledger.read_all(ledger_root)  # the speed here is every campaign's
     cores = replicas.usable_cores()
     jobs = jobs if jobs is not None else max(1, cores // np_ranks)
     replicas.check_jobs(jobs, np_ranks, False, cores)
