@@ -14,7 +14,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from taplab.analysis import dws
 from taplab.analysis.pipeline import campaign_report
+from taplab.analysis.pipeline.campaign_packs import check_probe_options
 from taplab.analysis.pipeline.campaign_runs import run_campaigns
 from taplab.workflow import campaign as cp
 from taplab.workflow import campaign_run as cr
@@ -75,6 +77,16 @@ def register(subparsers: Any) -> None:
     rep.add_argument("--out", type=Path, default=None, help="directory of the report "
                      "(default: campaign-NAME/)")
     rep.add_argument("--json", action="store_true", help="print the report's numbers as JSON")
+    rep.add_argument("--probe-height", type=float, default=None, help="compute every pack's "
+                     "speckle again from its record's rest states with this probe slab "
+                     "(height of its centre over the pile's; the shipped probe: 1/3)")
+    rep.add_argument("--probe-thickness", type=float, default=None,
+                     help="... its thickness in bead diameters (shipped: 6)")
+    rep.add_argument("--wall-margin", type=float, default=None,
+                     help="... its distance from side walls in bead diameters (shipped: 2)")
+    rep.add_argument("--L-over-lstar", dest="L_over_lstar", type=float, default=None,
+                     help="compute the speckle again with this cell thickness over l* "
+                     "(shipped: the records')")
     _common(rep)
     rep.set_defaults(func=report_command)
     p.set_defaults(func=lambda _args: _help(p))
@@ -150,8 +162,17 @@ def run_command(args: argparse.Namespace) -> int:
 def report_command(args: argparse.Namespace) -> int:
     """``taplab campaign report NAME``."""
     _ranks(args)
+    probe = optics = None
+    if any(v is not None for v in (args.probe_height, args.probe_thickness, args.wall_margin)):
+        default = dws.ProbeVolume()
+        probe = check_probe_options(
+            default.relative_height if args.probe_height is None else args.probe_height,
+            default.thickness_d if args.probe_thickness is None else args.probe_thickness,
+            default.wall_margin_d if args.wall_margin is None else args.wall_margin)
+    if args.L_over_lstar is not None:
+        optics = dws.Optics(L_over_lstar=args.L_over_lstar)
     out = campaign_report.write_report(args.name, ledger.root_dir(args.ledger), args.out,
-                                       args.np)
+                                       args.np, probe, optics)
     if args.json:
         print(json.dumps(store.jsonable(out["json"]), indent=1))
     else:

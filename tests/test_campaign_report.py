@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from taplab.analysis import dws
 from taplab.analysis.pipeline import campaign_report as cr
-from taplab.analysis.pipeline.campaign_packs import CellRecords, pack_of_record
+from taplab.analysis.pipeline.campaign_packs import CellRecords, pack_of_record, speckle_again
 from taplab.analysis.pipeline.packs import pack_of_rows, with_fit
 from taplab.workflow import campaign as cp
 from taplab.workflow import ledger
@@ -123,3 +124,32 @@ def test_a_record_is_the_same_pack_as_its_run_gave():
     assert pack.speckle.tau_table()["t_w"] == rec.data["fit"]["tau"]["t_w"]
     np.testing.assert_allclose(pack.speckle.tau_table()["tau"], rec.data["fit"]["tau"]["tau"],
                                rtol=1e-9)
+
+
+def test_another_probe_is_computed_from_the_records_states(tmp_path, capsys):
+    """--probe-*: every pack's speckle again from its float32 states, the controls kept."""
+    assert main(["campaign", "report", CAMPAIGN, "--ledger", str(LEDGER), "--out",
+                 str(tmp_path), "--json", "--probe-height", "0.5", "--probe-thickness", "20",
+                 "--wall-margin", "0.5"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["probe"] == {"relative_height": 0.5, "thickness_d": 20.0, "wall_margin_d": 0.5}
+    probe = dws.ProbeVolume(0.5, 20.0, 0.5)
+    base = next(c for c in out["cells"] if c["name"] == "base")
+    for m in base["members"]:
+        (rec,) = [r for r in ledger.read_records(LEDGER, "tiny")
+                  if r.cell == "base" and r.pack == m["replica"]]
+        res = speckle_again(rec, probe=probe)
+        want = None if res.power_law is None else res.power_law["beta"]
+        assert m["beta"] == (pytest.approx(want, rel=1e-12) if want is not None else None)
+        assert m["controls_passed"] == rec.controls_passed
+        # the whole window holds more beads than the shipped slab
+        assert res.n_particles.max() > rec.arrays()["speckle/n_particles"].max()
+
+
+@pytest.mark.parametrize(("option", "value"), [("--probe-height", "1.5"),
+                                               ("--probe-thickness", "-1"),
+                                               ("--wall-margin", "-2")])
+def test_a_bad_probe_exits_2_naming_it(tmp_path, capsys, option, value):
+    assert main(["campaign", "report", CAMPAIGN, "--ledger", str(LEDGER), "--out",
+                 str(tmp_path), option, value]) == 2
+    assert option in capsys.readouterr().err

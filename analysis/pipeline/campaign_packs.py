@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 from taplab.analysis import aging, dws
+from taplab.analysis.pipeline.fit import aging_block
 from taplab.analysis.pipeline.packs import Pack, pack_of_rows, with_fit
 from taplab.workflow import ledger
 from taplab.workflow.errors import DataError, InputError
@@ -89,13 +90,36 @@ def speckle_again(rec: ledger.Record, optics: dws.Optics | None = None,
                          float(attrs["displacement_scale"]))
 
 
-def pack_of_record(rec: ledger.Record, speckle: bool = True) -> Pack:
-    """A record as a :class:`Pack` (with its speckle table when ``speckle``)."""
+def pack_of_record(rec: ledger.Record, speckle: bool = True,
+                   probe: dws.ProbeVolume | None = None, optics: dws.Optics | None = None
+                   ) -> Pack:
+    """A record as a :class:`Pack` (with its speckle table when ``speckle``).
+
+    With ``probe`` or ``optics`` the speckle is computed again from the record's rest states
+    (:func:`speckle_again`) and the fit's alpha, beta and tau are replaced by that probe's;
+    the controls stay the record's. A record without rest states keeps its own, with a note.
+    """
     d = rec.data
     pack = pack_of_rows(d["taps"], None, d.get("probing_stage") or d["fit"].get("stage"),
                         d.get("initial"), status="complete", n_particles=d["n_particles"],
                         replica=d["pack"], label=f"pack={d['pack']}")
-    return with_fit(pack, d["fit"], speckle_of(rec) if speckle else None, None, d["seed"])
+    fit, res = d["fit"], None
+    if probe is not None or optics is not None:
+        try:
+            res = speckle_again(rec, optics, probe)
+        except DataError as exc:
+            pack.notes.append(f"{rec.path.name}: its own probe kept ({exc})")
+        else:
+            used = res.probe
+            fit = {**fit, **aging_block(res), "optics": res.optics.as_dict(),
+                   "probe": {"relative_height": used.relative_height,
+                             "thickness_d": used.thickness_d,
+                             "wall_margin_d": used.wall_margin_d,
+                             "n_particles_min": int(res.n_particles.min()),
+                             "n_particles_max": int(res.n_particles.max())}}
+    if res is None and speckle:
+        res = speckle_of(rec)
+    return with_fit(pack, fit, res, None, d["seed"])
 
 
 @dataclass

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 from taplab.analysis import campaign_stats as cs
+from taplab.analysis import dws
 from taplab.analysis import replica_stats as rs
 from taplab.analysis.aging import interpolate_tau
 from taplab.analysis.pipeline import campaign_page
@@ -161,20 +162,33 @@ def paired_block(cell: cp.Cell, knob: CellRecords, base: CellRecords,
     return out
 
 
-def report_numbers(name: str, ledger_root: Path, np_ranks: int = 1) -> dict[str, Any]:
-    """The numbers of ``taplab campaign report NAME`` (``cells``, ``paired``), and packs."""
+def report_numbers(name: str, ledger_root: Path, np_ranks: int = 1,
+                   probe: dws.ProbeVolume | None = None, optics: dws.Optics | None = None
+                   ) -> dict[str, Any]:
+    """The numbers of ``taplab campaign report NAME`` (``cells``, ``paired``), and packs.
+
+    ``probe`` and ``optics``, when given, are applied to every pack's rest states instead of
+    the probe its record was fitted with (:func:`~taplab.analysis.pipeline.campaign_packs.
+    pack_of_record`).
+    """
     camp = cp.read(name)
     records = ledger.read_records(ledger_root, camp.name)
     cells, split, packs = [], {}, {}
     for c in camp.cells:
         today = ledger.decks_digest(camp.base_protocol(c), np_ranks)
         split[c.name] = by_cell(records, c.name, today)
-        packs[c.name] = {r.pack: pack_of_record(r) for r in split[c.name].pooled}
+        packs[c.name] = {r.pack: pack_of_record(r, probe=probe, optics=optics)
+                         for r in split[c.name].pooled}
         cells.append(cell_block(c, split[c.name], list(packs[c.name].values())))
+        cells[-1]["notes"] = [n for p in packs[c.name].values() for n in p.notes]
     paired = [paired_block(c, split[c.name], split[c.base], packs)
               for c in camp.cells if c.base is not None]
     return {"campaign": camp.name, "description": camp.description,
             "ledger": str(Path(ledger_root) / camp.name), "n_records": len(records),
+            "probe": "each record's own" if probe is None else {
+                "relative_height": probe.relative_height, "thickness_d": probe.thickness_d,
+                "wall_margin_d": probe.wall_margin_d},
+            "optics": "each record's own" if optics is None else optics.as_dict(),
             "cells": cells, "paired": paired, "_packs": packs}
 
 
@@ -211,12 +225,13 @@ def _pmd(p: dict[str, Any], name: str) -> str:
 
 
 def write_report(name: str, ledger_root: Path, out_dir: Path | None = None,
-                 np_ranks: int = 1) -> dict[str, Any]:
+                 np_ranks: int = 1, probe: dws.ProbeVolume | None = None,
+                 optics: dws.Optics | None = None) -> dict[str, Any]:
     """Write ``OUT/report.json``, ``OUT/report.html`` and ``OUT/figures/*.png``.
 
     Returns ``{"json": numbers, "lines": printed lines, "html": path}``.
     """
-    numbers = report_numbers(name, ledger_root, np_ranks)
+    numbers = report_numbers(name, ledger_root, np_ranks, probe, optics)
     packs = numbers.pop("_packs")
     out_dir = Path(out_dir or f"campaign-{numbers['campaign']}")
     out_dir.mkdir(parents=True, exist_ok=True)
