@@ -60,3 +60,30 @@ def test_no_exponent_without_a_lever_arm_or_points():
     assert cs.tau_vs_F_pooled([]).gamma is None
     fit = cs.tau_vs_F_pooled([one])
     assert fit.gamma is None and "too few" in fit.message
+
+
+def test_the_pack_to_pack_interval_covers_an_exponent_that_differs_between_packs():
+    """Packs whose own exponents scatter about 1 (sd 0.3), each measured with a small error:
+    the Student-t interval over packs covers 1 in ~95 % of campaigns, the pooled fit's
+    interval (within-pack scatter only) far less often. 400 campaigns of 3 packs: the
+    binomial sd of a 95 % coverage is 1.1 %, so [0.91, 0.99] is 3.6 sd on each side."""
+    rng = np.random.default_rng(11)
+    F_tw = np.arange(0, 200, dtype=float)
+    tw = np.array([1.0, 3, 9, 27, 81])
+    hit_packs = hit_pooled = 0
+    trials = 400
+    for _ in range(trials):
+        packs = []
+        for _ in range(3):
+            gamma = 1.0 + 0.3 * rng.standard_normal()
+            F = 0.4 * (1 + F_tw) ** -0.5
+            Fs = _window_mean(F_tw, F, tw)
+            tau = 5.0 * Fs**-gamma * np.exp(0.02 * rng.standard_normal(tw.size))
+            packs.append((tw, tau, 0.02 * tau, F_tw, F))
+        d = cs.tau_vs_F_pooled(packs).as_dict()
+        lo, hi = d["gamma_packs_ci95"]
+        hit_packs += lo <= 1.0 <= hi
+        lo, hi = d["gamma_ci95"]
+        hit_pooled += lo <= 1.0 <= hi
+    assert 0.91 <= hit_packs / trials <= 0.99
+    assert hit_pooled / trials < 0.6

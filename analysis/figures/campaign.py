@@ -107,7 +107,8 @@ def paired_effects(paired: Sequence[dict[str, Any]], path: Path) -> Path:
 
 
 def tau_vs_F(cells: Sequence[dict[str, Any]], path: Path) -> Path:
-    """The exponent gamma of tau ~ F(> s)^-gamma per cell and slip scale (model: 1)."""
+    """The exponent gamma of tau ~ F(> s)^-gamma per cell and slip scale (model: 1): the
+    mean of the packs' own exponents with its Student-t 95 % interval."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 3.6))
     scales = list((cells[0].get("tau_vs_F") or {}).keys()) if cells else []
@@ -116,19 +117,20 @@ def tau_vs_F(cells: Sequence[dict[str, Any]], path: Path) -> Path:
         xs, ms, lo, hi = [], [], [], []
         for i, c in enumerate(cells):
             b = (c.get("tau_vs_F") or {}).get(key) or {}
-            if b.get("gamma") is None:
+            m = b.get("gamma_packs_mean")
+            if m is None:
                 continue
-            ci = b.get("gamma_ci95") or [b["gamma"], b["gamma"]]
+            ci = b.get("gamma_packs_ci95") or [m, m]
             xs.append(i + (j - (len(scales) - 1) / 2) * width)
-            ms.append(b["gamma"])
-            lo.append(b["gamma"] - ci[0])
-            hi.append(ci[1] - b["gamma"])
+            ms.append(m)
+            lo.append(m - ci[0])
+            hi.append(ci[1] - m)
         if xs:
             ax.errorbar(xs, ms, yerr=[lo, hi], fmt="o", capsize=2, label=key)
     ax.axhline(1.0, color="k", ls=":", lw=1, label=r"trap model: $\tau \propto 1/F$")
     ax.set_xticks(range(len(cells)), [c["name"] for c in cells], rotation=30, ha="right",
                   fontsize=8)
-    ax.set_ylabel(r"$\gamma$ in $\tau \propto F(>s)^{-\gamma}$ (95 %)")
+    ax.set_ylabel(r"$\gamma$ in $\tau \propto F(>s)^{-\gamma}$ (packs, 95 %)")
     ax.legend(fontsize=7)
     fig.tight_layout()
     return save(fig, path)

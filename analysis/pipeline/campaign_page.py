@@ -30,8 +30,9 @@ CAPTIONS = {
     "campaign_exponents.png": "alpha and beta per cell, mean ± sem over passing packs (x: all "
                               "packs), beside the paper's",
     "campaign_paired.png": "each knob's paired effect by pack on beta, alpha and the late F",
-    "campaign_tau_vs_F.png": "the exponent of tau against F(> s), pooled over each cell's "
-                             "passing packs, with its 95 % interval; the trap model's is 1",
+    "campaign_tau_vs_F.png": "the exponent of tau against F(> s): the mean of each cell's "
+                             "passing packs' own, with its Student-t 95 % interval; the trap "
+                             "model's is 1",
 }
 
 
@@ -107,7 +108,7 @@ def paired_html(paired: Sequence[Mapping[str, Any]]) -> str:
 
 def tau_vs_F_html(cells: Sequence[Mapping[str, Any]]) -> str:
     scales = list((cells[0].get("tau_vs_F") or {}).keys()) if cells else []
-    head = ("cell", *(f"γ of {s} [95 %]" for s in scales))
+    head = ("cell", *(f"γ of {s}: packs' mean [95 %]; pooled" for s in scales))
     rows = []
     for c in cells:
         row = [c["name"]]
@@ -115,10 +116,12 @@ def tau_vs_F_html(cells: Sequence[Mapping[str, Any]]) -> str:
             b = (c.get("tau_vs_F") or {}).get(s) or {}
             if b.get("gamma") is None:
                 row.append(b.get("message") or "—")
-            else:
-                ci = b.get("gamma_ci95") or [None, None]
-                row.append(f"{num(b['gamma'], 3)} [{num(ci[0], 3)}, {num(ci[1], 3)}] "
-                           f"({b['n_packs']} packs, {b['n_points']} t_w)")
+                continue
+            ci = b.get("gamma_packs_ci95") or [None, None]
+            per = ", ".join(num(g, 2) for g in b.get("gamma_per_pack") or [])
+            row.append(f"{num(b.get('gamma_packs_mean'), 3)} [{num(ci[0], 3)}, "
+                       f"{num(ci[1], 3)}] (packs: {per}); pooled {num(b['gamma'], 3)} "
+                       f"± {num(b['gamma_err'], 2)}, χ²_red {num(b['reduced_chi2'], 2)}")
         rows.append(row)
     return _table(head, rows)
 
@@ -150,8 +153,10 @@ def write_page(path: Path, numbers: Mapping[str, Any], figs: Sequence[Path]) -> 
                 "the differences.", html=paired_html(numbers["paired"]) if numbers["paired"]
                 else "<p>No cell names a base.</p>"),
         Section("τ against F(> s)", anchor("tau-vs-F"), intro="The trap model reads τ as "
-                "the time between yields: τ ∝ 1/F. Fitted over each cell's passing packs at "
-                "once, each pack with its own prefactor.", html=tau_vs_F_html(
+                "the time between yields: τ ∝ 1/F. Each passing pack's exponent, their mean "
+                "with its Student-t 95 % interval (the pack-to-pack scatter), and the pooled "
+                "fit with a prefactor per pack (whose error sees only the scatter within the "
+                "packs).", html=tau_vs_F_html(
                     numbers["cells"])),
         Section("Figures", anchor("figures"), figures=fig_objs, columns=1),
     ]
