@@ -1,6 +1,6 @@
 """``taplab campaign status|run|report NAME``: results that accumulate pack by pack.
 
-The work is :func:`taplab.workflow.campaign_run.status`,
+The work is :func:`taplab.workflow.campaign_schedule.status`,
 :func:`taplab.analysis.pipeline.campaign_runs.run_campaigns` and
 :func:`taplab.analysis.pipeline.campaign_report.write_report`; this module parses the options
 and prints.
@@ -19,7 +19,7 @@ from taplab.analysis.pipeline import campaign_report
 from taplab.analysis.pipeline.campaign_packs import check_probe_options
 from taplab.analysis.pipeline.campaign_runs import run_campaigns
 from taplab.workflow import campaign as cp
-from taplab.workflow import campaign_run as cr
+from taplab.workflow import campaign_schedule as cr
 from taplab.workflow import ledger, replicas, store
 from taplab.workflow.errors import InputError
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from taplab.workflow import campaign as cp
 from taplab.workflow import protocol, replicas
-from taplab.workflow.campaign_run import parse_duration
+from taplab.workflow.campaign_schedule import parse_duration
 from taplab.workflow.cli import main
 from taplab.workflow.errors import InputError
 

@@ -153,3 +153,16 @@ def test_a_bad_probe_exits_2_naming_it(tmp_path, capsys, option, value):
     assert main(["campaign", "report", CAMPAIGN, "--ledger", str(LEDGER), "--out",
                  str(tmp_path), option, value]) == 2
     assert option in capsys.readouterr().err
+
+
+def test_a_pair_counts_only_if_its_shared_stages_gave_the_same_taps(tmp_path):
+    """The knob's pack K must start from the base's pack K: equal stage keys, equal taps."""
+    rows = [{"index": 1, "stage_index": 1, "phi_bulk": 0.6}, {"index": 2, "stage_index": 2,
+                                                               "phi_bulk": 0.61}]
+    base = ledger.Record(tmp_path / "b.json", {"stage_keys": ["a", "b", "c"], "taps": rows})
+    same = ledger.Record(tmp_path / "k.json", {"stage_keys": ["a", "b", "x"],
+                                                "taps": [rows[0], {**rows[1], "phi_bulk": 0.7}]})
+    other = ledger.Record(tmp_path / "o.json", {"stage_keys": ["a", "b", "x"],
+                                                 "taps": [{**rows[0], "phi_bulk": 0.59}, rows[1]]})
+    assert cr.shared_prefix_agrees(same, base)  # stage 2 is the knob's own: it may differ
+    assert not cr.shared_prefix_agrees(other, base)

@@ -46,10 +46,16 @@ def test_a_record_is_written_read_and_not_replaced(tmp_path):
     recs = ledger.read_records(tmp_path, "convergence")
     assert sorted(r.duplicate for r in recs) == [False, True]
     assert json.loads(w.path.read_text())["taps"][0]["sliding_fraction"] == 0.3
+    # the second record again is the second record, not a third
+    again = _write(tmp_path, _data(F=0.31), X)
+    assert (again.status, again.path) == ("same", other.path)
     # the arrays are part of the physics: one bit of X differs
     X2 = X.copy()
     X2[-1] = np.nextafter(1.0, 2.0)
     assert _write(tmp_path, _data(), X2).status == "differs"
+    # every record points at its own arrays
+    recs = ledger.read_records(tmp_path, "convergence")
+    assert len({r.arrays_path for r in recs}) == len(recs) == 3
 
 
 def test_no_temporary_file_is_left_and_the_json_comes_last(tmp_path):
@@ -68,6 +74,8 @@ def test_no_temporary_file_is_left_and_the_json_comes_last(tmp_path):
     (lambda d: d.update(format=99), "newer than this"),
     (lambda d: d.update(pack=0), "packs count from 1"),
     (lambda d: d.update(cell="other"), "filed under"),
+    (lambda d: d.update(taps=[1, 2]), r"taps\[0\] is 1"),
+    (lambda d: d.update(fit={"beta": 1.0}), "fit.beta"),
 ])
 def test_a_record_that_does_not_parse_is_named(tmp_path, edit, says, capsys):
     w = _write(tmp_path, _data(), np.zeros(3))

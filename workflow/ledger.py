@@ -21,17 +21,14 @@ import dataclasses
 import hashlib
 import json
 import os
-import platform
 import re
-import subprocess
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from taplab.workflow import deck, store
+from taplab.workflow import deck, render_all, store
 from taplab.workflow.errors import DataError
 from taplab.workflow.protocol import Prepare, Protocol, TapStage
 
@@ -93,6 +90,13 @@ def decks_digest(proto: Protocol, np_ranks: int = 1) -> str:
     return h.hexdigest()
 
 
+def mesh_digest(proto: Protocol) -> str:
+    """SHA-256 of the cell mesh (STL text) the protocol's decks read: the walls move the
+    trajectory as the decks do, and they live in a file of their own."""
+    files = render_all.render(proto, 1)
+    return hashlib.sha256(files["cell.stl"].encode()).hexdigest()
+
+
 def ran_decks_digest(run_dir: Path) -> str:
     """SHA-256 of the text of every deck a run directory's segments ran, in order."""
     h = hashlib.sha256()
@@ -113,47 +117,6 @@ def content_digest(taps: list[dict[str, Any]], arrays: dict[str, np.ndarray]) ->
         h.update(f"{name}:{a.dtype.str}:{a.shape}".encode())
         h.update(a.tobytes())
     return h.hexdigest()
-
-
-# -- where and on what a record was made ---------------------------------------------------------
-def machine() -> dict[str, Any]:
-    """The machine a pack ran on: its host name, an id that tells machines apart, its CPU."""
-    ident = None
-    for f in ("/etc/machine-id", "/proc/sys/kernel/random/boot_id"):
-        try:
-            ident = Path(f).read_text().strip() or None
-        except OSError:
-            continue
-        if ident:
-            break
-    cpu = None
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"host": platform.node(), "machine_id": ident, "cpu": cpu,
-            "cores": os.cpu_count()}
-
-
-def code_commit() -> dict[str, Any]:
-    """The commit of the taplab source that runs (``None`` outside a git checkout)."""
-    here = Path(__file__).resolve().parent
-    try:
-        head = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], check=True,
-                              capture_output=True, text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain",
-                                "--untracked-files=no"], check=True, capture_output=True,
-                               text=True, timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return {"id": None, "dirty": None}
-    return {"id": head or None, "dirty": bool(dirty)}
-
-
-def now_utc() -> str:
-    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 # -- records ----------------------------------------------------------------------------------
@@ -179,6 +142,16 @@ class Record:
     @property
     def decks(self) -> str:
         return self.data["decks_sha256"]
+
+    @property
+    def mesh(self) -> str | None:
+        """The digest of the cell mesh it ran (``None`` in records made before it was kept)."""
+        return self.data.get("mesh_sha256")
+
+    def ran_on(self, decks: str, mesh: str | None) -> bool:
+        """Whether it ran these decks and this mesh (a record without a mesh digest: the
+        decks decide)."""
+        return self.decks == decks and (self.mesh is None or mesh is None or self.mesh == mesh)
 
     @property
     def duplicate(self) -> bool:
@@ -254,6 +227,14 @@ def check_record(data: Any, where: Path) -> dict[str, Any]:
         raise DataError(f"{where}: pack {data['pack']} (packs count from 1)")
     if "file" not in data["arrays"]:
         raise DataError(f"{where}: ledger record's 'arrays' has no 'file'")
+    bad = next((i for i, t in enumerate(data["taps"]) if not isinstance(t, dict)), None)
+    if bad is not None:
+        raise DataError(f"{where}: ledger record's taps[{bad}] is {data['taps'][bad]!r}, not "
+                        "an object of the tap's columns")
+    for key in ("beta", "alpha", "tau", "controls"):
+        if key in data["fit"] and not isinstance(data["fit"][key], dict | type(None)):
+            raise DataError(f"{where}: ledger record's fit.{key} is {data['fit'][key]!r}, "
+                            "not an object")
     return data
 
 
@@ -323,25 +304,35 @@ def write_record(root: Path, data: dict[str, Any],
     data["digest"] = content_digest(data["taps"], arrays)
     cell_dir = Path(root) / data["campaign"] / data["cell"]
     stem = f"pack={data['pack']}.{data['decks_sha256'][:8]}"
-    first = cell_dir / f"{stem}.json"
-    status, other = "new", None
-    if first.exists():
-        try:
-            old = json.loads(first.read_text())
-        except (OSError, ValueError):
-            old = {}
-        if old.get("digest") == data["digest"]:
-            return Written(first, "same")
-        stem = f"{stem}.{data['digest'][:8]}"
-        status, other = "differs", first
-    target = cell_dir / f"{stem}.json"
-    h5 = target.with_suffix(".h5")
-    with store.atomic_path(h5) as tmp:
-        write_arrays(tmp)
+    # refused before anything is written: a record readers could not read is never filed
+    check_record({**data, "arrays": {"file": f"{stem}.h5"}}, cell_dir / f"{stem}.json")
+    # the arrays' name holds their digest: two writers of one pack never replace each other's
+    h5 = cell_dir / f"{stem}.{data['digest'][:8]}.h5"
+    if not h5.exists():
+        with store.atomic_path(h5, exclusive=True) as tmp:
+            write_arrays(tmp)
     data["arrays"] = {"file": h5.name, "sha256": _sha256(h5), "bytes": h5.stat().st_size}
-    check_record(data, target)
-    store.write_json_atomic(target, data)
-    return Written(target, status, other)
+    while True:
+        same = [p for p in sorted(cell_dir.glob(f"{stem}*.json")) if _digest_of(p) ==
+                data["digest"]]
+        if same:
+            return Written(same[0], "same")
+        first = cell_dir / f"{stem}.json"
+        target = first if not first.exists() else cell_dir / f"{stem}.{data['digest'][:8]}.json"
+        try:
+            with store.atomic_path(target, exclusive=True) as tmp:
+                tmp.write_text(json.dumps(store.jsonable(data), indent=2) + "\n")
+        except FileExistsError:
+            continue  # another writer filed this pack meanwhile: compare with it again
+        return Written(target, "new" if target == first else "differs",
+                       None if target == first else first)
+
+
+def _digest_of(path: Path) -> str | None:
+    try:
+        return json.loads(path.read_text()).get("digest")
+    except (OSError, ValueError, AttributeError):
+        return None
 
 
 def write_arrays_h5(path: Path, datasets: Iterable[tuple[str, Any, str, str]],

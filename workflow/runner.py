@@ -27,7 +27,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from taplab.workflow import deck, derived, diskspace, ingest, layout, liggghts, stagecache, store
+from taplab.workflow import (
+    deck,
+    derived,
+    diskspace,
+    ingest,
+    layout,
+    liggghts,
+    provenance,
+    schedule,
+    stagecache,
+    store,
+)
 from taplab.workflow import replicas as rep
 from taplab.workflow.derived import DONE, RECORD, read_record
 from taplab.workflow.errors import DataError, InputError
@@ -201,22 +212,15 @@ class Runner:
                 return None
             return taps_done, seg / "end.restart"
         assert isinstance(st, TapStage) and restart is not None
-        targeted = st.stops_early
         seg_len = st.segment_taps
         quiet_energy = self.proto.scene.quiet_energy()
         in_a_row = 0  # taps of this stage in a row, up to the last, that ended quiet
-        kept_p = {taps_done + t for t in st.kept("particles")}
-        kept_c = {taps_done + t for t in st.kept("contacts")}
         local, j = 0, 0
         while local < st.taps:
             a, b = local + 1, min(st.taps, local + seg_len)
             ga, gb = taps_done + a, taps_done + b
             seg = sdir / f"seg{j:04d}"
-            # The segment's last state is always kept: it carries phi for the compaction
-            # test and the stage's end state that a '+pairs' schedule of the next stage needs.
-            kp = sorted({t for t in kept_p if ga <= t <= gb} | {gb})
-            kc = sorted({t for t in kept_c if ga <= t <= gb}
-                        | ({gb} if (b == st.taps or targeted) else set()))
+            kp, kc = schedule.segment_kept(st, taps_done, a, b)
             rel = deck.relpath(restart, seg)
             rec = self._segment(seg, lambda i=i, ga=ga, gb=gb, rel=rel, kp=kp, kc=kc, j=j:
                                 deck.render_taps(self.proto, i, ga, gb, rel, kp, kc,
@@ -275,7 +279,7 @@ class Runner:
                 for m in result.marks if m.startswith(liggghts.MARK + "tap ")]
         rec = {"taps": taps, "liggghts_s": t1 - t0, "ingest_s": t2 - t1,
                "np": self.launcher.np, "states": os.path.exists(seg / "states.h5"),
-               "restart": file_digest(seg / "end.restart")}
+               "restart": file_digest(seg / "end.restart"), "commit": provenance.RUNNING}
         resettle = liggghts.parse_resettle_mark(result.marks)
         # None: this segment did not re-settle (a record without the key predates it)
         rec["resettle"] = None if resettle is None else {"stage_index": stage_index, **resettle}

@@ -16,8 +16,12 @@ that tap (which needs the rest states before and after it) can be measured.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from taplab.workflow.errors import InputError
+
+if TYPE_CHECKING:
+    from taplab.workflow.protocol import TapStage
 
 
 def parse(text: str, n_taps: int, field: str = "schedule", source: str | None = None) -> list[int]:
@@ -78,3 +82,23 @@ def parse(text: str, n_taps: int, field: str = "schedule", source: str | None = 
     if pairs:
         taps |= {t - 1 for t in taps if t > 1}
     return sorted(t for t in taps if 1 <= t <= n_taps)
+
+
+def segment_kept(stage: TapStage, taps_done: int, first: int, last: int
+                 ) -> tuple[list[int], list[int]]:
+    """The global taps whose particle and contact states a segment keeps.
+
+    The segment runs the stage's taps ``first..last`` (1-based within the stage), after
+    ``taps_done`` taps of the protocol. Beyond the stage's schedules, its last state is always
+    kept (it carries phi for a compaction's test and the stage's end state that a '+pairs'
+    schedule of the next stage needs), and so are its contacts when it ends the stage or the
+    stage may stop there (a compaction to a target, a rest until quiet). The runner, the
+    decks ``taplab deck`` shows and the ledger's decks digest all take it from here.
+    """
+    ga, gb = taps_done + first, taps_done + last
+    kept_p = {taps_done + t for t in stage.kept("particles")}
+    kept_c = {taps_done + t for t in stage.kept("contacts")}
+    particles = sorted({t for t in kept_p if ga <= t <= gb} | {gb})
+    ends = last == stage.taps or stage.stops_early
+    contacts = sorted({t for t in kept_c if ga <= t <= gb} | ({gb} if ends else set()))
+    return particles, contacts

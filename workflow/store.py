@@ -47,9 +47,19 @@ def sweep_stale(root: str | os.PathLike[str]) -> list[Path]:
     return removed
 
 
+#: The process's umask, read once at import: reading it means setting it, and a file created
+#: by another thread between the two calls would get mode 0666.
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
 @contextlib.contextmanager
-def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a temporary path; on success rename it over ``target``, on failure remove it."""
+def atomic_path(target: str | os.PathLike[str], exclusive: bool = False) -> Iterator[Path]:
+    """Yield a temporary path; on success rename it over ``target``, on failure remove it.
+
+    With ``exclusive`` the file is linked to ``target`` only if no file is there
+    (:class:`FileExistsError` otherwise): two writers never replace each other's file.
+    """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     # the writer's pid is in the name, so that a file left by a killed writer can be told from
@@ -59,14 +69,16 @@ def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
     os.close(fd)
     tmp_path = Path(tmp)
     # mkstemp creates 0600; give the file the mode a plain open() would
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp_path, 0o666 & ~umask)
+    os.chmod(tmp_path, 0o666 & ~_UMASK)
     try:
         yield tmp_path
         with open(tmp_path, "rb+") as fh:
             os.fsync(fh.fileno())
-        os.replace(tmp_path, target)
+        if exclusive:
+            os.link(tmp_path, target)  # fails if target exists, atomically
+            tmp_path.unlink()
+        else:
+            os.replace(tmp_path, target)
         _fsync_dir(target.parent)
     except BaseException:
         tmp_path.unlink(missing_ok=True)

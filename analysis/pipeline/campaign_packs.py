@@ -143,9 +143,10 @@ class CellRecords:
         return len(self.decks_counts) > 1
 
 
-def by_cell(records: Sequence[ledger.Record], cell: str, today: str | None = None
-            ) -> CellRecords:
-    """Split a cell's records (:class:`CellRecords`)."""
+def by_cell(records: Sequence[ledger.Record], cell: str, today: str | None = None,
+            today_mesh: str | None = None) -> CellRecords:
+    """Split a cell's records (:class:`CellRecords`); ``today`` and ``today_mesh`` are the
+    digests of today's decks and mesh, which win a tie."""
     mine = [r for r in records if r.cell == cell]
     firsts = [r for r in mine if not r.duplicate]
     counts = Counter(r.decks for r in firsts)
@@ -155,8 +156,13 @@ def by_cell(records: Sequence[ledger.Record], cell: str, today: str | None = Non
     tied = [k for k, v in counts.items() if v == top]
     newest = max(firsts, key=lambda r: r.data.get("written_utc") or "").decks
     decks = today if today in tied else newest if newest in tied else sorted(tied)[0]
-    pooled = sorted((r for r in firsts if r.decks == decks), key=lambda r: r.pack)
-    return CellRecords(cell, pooled, [r for r in firsts if r.decks != decks],
+    group = [r for r in firsts if r.decks == decks]
+    # the walls are keyed apart (records made before that have no mesh digest: any will do)
+    meshes = Counter(r.mesh for r in group if r.mesh is not None)
+    mesh = (today_mesh if today_mesh in meshes else meshes.most_common(1)[0][0]
+            if meshes else None)
+    pooled = sorted((r for r in group if r.ran_on(decks, mesh)), key=lambda r: r.pack)
+    return CellRecords(cell, pooled, [r for r in firsts if r not in pooled],
                        [r for r in mine if r.duplicate], decks, dict(counts))
 
 

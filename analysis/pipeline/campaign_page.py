@@ -7,7 +7,6 @@ rendered by :func:`taplab.analysis.pipeline.report_html.render` (one file, figur
 from __future__ import annotations
 
 import base64
-import html
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -16,10 +15,18 @@ import numpy as np
 from taplab.analysis import replica_stats as rs
 from taplab.analysis.figures import campaign as cfigs
 from taplab.analysis.figures import replicas as rfigs
-from taplab.analysis.pipeline.numtext import num
+from taplab.analysis.pipeline import pack_set
+from taplab.analysis.pipeline.numtext import mean_sem, num
 from taplab.analysis.pipeline.packs import Pack, fit_values
 from taplab.analysis.pipeline.report_figures import Figure
-from taplab.analysis.pipeline.report_html import Page, Section, anchor, render, scroll
+from taplab.analysis.pipeline.report_html import (
+    Page,
+    Section,
+    anchor,
+    render,
+    scroll,
+    table_html,
+)
 from taplab.workflow import store
 
 CAPTIONS = {
@@ -60,22 +67,21 @@ def figures(fig_dir: Path, numbers: Mapping[str, Any],
     if numbers["paired"]:
         out.append(cfigs.paired_effects(numbers["paired"], fig_dir / "campaign_paired.png"))
     out.append(cfigs.tau_vs_F(cells, fig_dir / "campaign_tau_vs_F.png"))
+    # each cell as any set of packs draws itself: F(t_w), tau(t_w), phi(n) with their bands
+    for c in cells:
+        mine = list(packs[c["name"]].values())
+        if mine:
+            out += pack_set.figures(fig_dir / c["name"], mine, [p.fit for p in mine],
+                                    {"members": c["members"], "stage": mine[0].stage})
     return out
 
 
 def _table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
-                   for r in rows)
-    return scroll(f'<table class="members"><thead><tr>{th}</tr></thead><tbody>{body}'
-                  "</tbody></table>")
+    return scroll(table_html(head, rows, "members"))
 
 
 def _pm(block: Mapping[str, Any], name: str, prefix: str = "") -> str:
-    m, s = block.get(f"{prefix}{name}_mean"), block.get(f"{prefix}{name}_sem")
-    if m is None:
-        return "—"
-    return f"{num(m, 3)} ± {num(s, 2)}" if s is not None else num(m, 3)
+    return mean_sem(block.get(f"{prefix}{name}_mean"), block.get(f"{prefix}{name}_sem"))
 
 
 def cells_html(cells: Sequence[Mapping[str, Any]]) -> str:
@@ -99,9 +105,16 @@ def cells_html(cells: Sequence[Mapping[str, Any]]) -> str:
 def paired_html(paired: Sequence[Mapping[str, Any]]) -> str:
     head = ("knob − base", "pairs", "Δβ", "Δα", "Δτ(t_w=10)", "Δτ(t_w=50)", "Δln τ(50)",
             "ΔF (t_w ≥ 50)", "ΔF(> 1 nm) (t_w ≥ 50)", "cost ×")
+
+    def cell(p: Mapping[str, Any], name: str) -> str:
+        # a difference over fewer pairs than the row's (a late tau some pack lacks) says so
+        n = p.get(f"d_{name}_n")
+        return _pm(p, name, "d_") + (f" ({n} pairs)" if n is not None and n != p["n_pairs"]
+                                     else "")
+
     rows = [(f"{p['cell']} − {p['base']}", str(p["n_pairs"]),
-             *(_pm(p, n, "d_") for n in ("beta", "alpha", "tau10", "tau50", "ln_tau50",
-                                         "F_late", "F1nm_late")),
+             *(cell(p, n) for n in ("beta", "alpha", "tau10", "tau50", "ln_tau50", "F_late",
+                                    "F1nm_late")),
              num(p.get("cost_ratio"), 3)) for p in paired]
     return _table(head, rows)
 
@@ -126,6 +139,13 @@ def tau_vs_F_html(cells: Sequence[Mapping[str, Any]]) -> str:
     return _table(head, rows)
 
 
+def _set_caption(f: Path) -> str:
+    what = {"replicas_yield_fraction.png": "the yield fraction F per gentle tap",
+            "replicas_fit_tau_tw.png": "tau(t_w)",
+            "replicas_compaction.png": "the compaction phi(n)"}.get(f.name, f.stem)
+    return f"cell {f.parent.name}: {what}, every pack and the mean ± sem over packs"
+
+
 def write_page(path: Path, numbers: Mapping[str, Any], figs: Sequence[Path]) -> Path:
     """Write the campaign's page to ``path`` (figures embedded); returns ``path``."""
     notes = []
@@ -140,7 +160,8 @@ def write_page(path: Path, numbers: Mapping[str, Any], figs: Sequence[Path]) -> 
         if c["n_packs"] < c["packs_wanted"]:
             notes.append(f"cell {c['name']}: {c['n_packs']} of {c['packs_wanted']} packs "
                          "recorded so far")
-    fig_objs = [Figure(f.relative_to(path.parent / "figures"), CAPTIONS.get(f.name, f.name),
+    fig_objs = [Figure(f.relative_to(path.parent / "figures"),
+                       CAPTIONS.get(f.name) or _set_caption(f),
                        "campaign", base64.b64encode(f.read_bytes()).decode("ascii"))
                 for f in figs]
     sections = [

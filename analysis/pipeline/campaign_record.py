@@ -31,7 +31,7 @@ from taplab.analysis.pipeline import readers
 from taplab.analysis.pipeline.analyze import analyze_run
 from taplab.analysis.pipeline.fit import FitOptions, fit_and_analyse
 from taplab.workflow import campaign as cp
-from taplab.workflow import ledger, store
+from taplab.workflow import ledger, provenance, store
 from taplab.workflow.derived import RECORD
 from taplab.workflow.errors import DataError, InputError
 from taplab.workflow.protocol import Protocol
@@ -56,6 +56,17 @@ def stage_costs(run_dir: Path, proto: Protocol) -> list[dict[str, Any]]:
             seconds += float(rec.get("liggghts_s") or 0.0)
         out.append({"index": i, "kind": st.kind, "key": proto.stage_hash(i),
                     "particle_steps": n * steps, "liggghts_s": seconds})
+    return out
+
+
+def segment_commits(run_dir: Path) -> list[dict[str, Any]]:
+    """The distinct commits recorded by a run's segments, in stage order (segments recorded
+    before the key existed give none)."""
+    out: list[dict[str, Any]] = []
+    for rec_path in sorted((Path(run_dir) / "stages").glob(f"*/seg*/{RECORD}")):
+        c = store.read_json(rec_path).get("commit")
+        if c and c not in out:
+            out.append(c)
     return out
 
 
@@ -124,12 +135,18 @@ def build(camp: cp.Campaign, cell: cp.Cell, pack: int, run_dir: Path, np_ranks: 
         "overrides": cell.knobs, "base_cell": cell.base,
         "run_hash": proto.run_hash(),
         "stage_keys": [proto.stage_hash(i) for i in range(len(proto.stages))],
-        "decks_sha256": ledger.decks_digest(camp.base_protocol(cell), np_ranks),
+        # the decks at the rank count the pack ran on, whatever this command's --np
+        "decks_sha256": ledger.decks_digest(camp.base_protocol(cell),
+                                            int(summary.get("np") or np_ranks)),
         "decks_ran_sha256": ledger.ran_decks_digest(run_dir),
+        "mesh_sha256": ledger.mesh_digest(proto),
         "liggghts_version": summary.get("liggghts_version"), "np": summary.get("np"),
-        "taplab_version": summary.get("taplab_version"), "commit": ledger.code_commit(),
-        "python": platform.python_version(), "machine": ledger.machine(),
-        "written_utc": ledger.now_utc(),
+        "taplab_version": summary.get("taplab_version"),
+        # the code that ran each segment (a pack resumed across sessions may have several)
+        # and the code that analysed, fitted and filed it
+        "commits_ran": segment_commits(run_dir), "commit": provenance.RUNNING,
+        "python": platform.python_version(), "machine": provenance.machine(),
+        "written_utc": provenance.now_utc(),
         "n_particles": int(summary["n_particles"]), "gentle_taps": cp.gentle_taps(proto),
         "cost": {"particle_steps": steps, "liggghts_s": summary.get("liggghts_time_s"),
                  "speed": taps_steps / seconds if seconds > 0 else None,

@@ -24,6 +24,7 @@ from taplab.analysis.aging import interpolate_tau
 from taplab.analysis.pipeline import campaign_page
 from taplab.analysis.pipeline.campaign_packs import CellRecords, by_cell, pack_of_record
 from taplab.analysis.pipeline.fit import fmt
+from taplab.analysis.pipeline.numtext import mean_sem
 from taplab.analysis.pipeline.pack_set import summarise, tau_common
 from taplab.analysis.pipeline.packs import Pack, fit_values
 from taplab.workflow import campaign as cp
@@ -132,25 +133,45 @@ def probe_cost(rec: ledger.Record, base: ledger.Record) -> tuple[float, float]:
             sum(s.get("particle_steps", 0.0) for s in b[first:]))
 
 
+def shared_prefix_agrees(rec: ledger.Record, base: ledger.Record) -> bool:
+    """Whether two records' stages with equal keys gave the same taps (one compacted pack)."""
+    a, b = rec.data.get("stage_keys") or [], base.data.get("stage_keys") or []
+    shared = next((i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y),
+                  min(len(a), len(b)))
+
+    def rows(r: ledger.Record) -> list[dict[str, Any]]:
+        return [t for t in r.data["taps"] if (t.get("stage_index") or 0) < shared]
+
+    return rows(rec) == rows(base)
+
+
 def paired_block(cell: cp.Cell, knob: CellRecords, base: CellRecords,
                  packs: dict[str, dict[int, Pack]]) -> dict[str, Any]:
-    """Pack-by-pack differences of ``cell`` from its base over the packs both pass."""
+    """Pack-by-pack differences of ``cell`` from its base over the packs both pass.
+
+    A pair counts only if the stages the two cells share (equal stage keys) gave the same
+    taps in both records: the knob then starts from the very pack the base started from.
+    """
     mine, theirs = packs[cell.name], packs[base.cell]
-    both = sorted(k for k in set(mine) & set(theirs)
-                  if mine[k].controls_passed is True and theirs[k].controls_passed is True)
+    recs_k = {r.pack: r for r in knob.pooled}
+    recs_b = {r.pack: r for r in base.pooled}
+    unshared = sorted(k for k in set(recs_k) & set(recs_b)
+                      if not shared_prefix_agrees(recs_k[k], recs_b[k]))
+    both = sorted(k for k in set(mine) & set(theirs) if k not in unshared
+                  and mine[k].controls_passed is True and theirs[k].controls_passed is True)
     nums = {k: (_pack_numbers(mine[k]), _pack_numbers(theirs[k])) for k in both}
     out: dict[str, Any] = {"cell": cell.name, "base": base.cell, "knobs": cell.knobs,
                            "n_pairs": len(both), "packs": both,
-                           "pairs_any_verdict": len(set(mine) & set(theirs))}
+                           "pairs_any_verdict": len(set(mine) & set(theirs)),
+                           "pairs_not_sharing_their_pack": unshared}
     names = ["beta", "alpha", "F_late", "F1nm_late"] + [f"{p}{t}" for t in TW_PAIRED
                                                           for p in ("tau", "ln_tau")]
     for name in names:
         d = cs.paired({k: a[name] for k, (a, _) in nums.items()},
                       {k: b[name] for k, (_, b) in nums.items()})
         out[f"d_{name}_mean"], out[f"d_{name}_sem"] = d["mean"], d["sem"]
+        out[f"d_{name}_n"] = d["n"]  # pairs with both values: fewer than n_pairs for a late tau
         out[f"d_{name}_per_pack"] = d["per_pack"]
-    recs_k = {r.pack: r for r in knob.pooled}
-    recs_b = {r.pack: r for r in base.pooled}
     ratios = []
     for k in sorted(set(recs_k) & set(recs_b)):
         a, b = probe_cost(recs_k[k], recs_b[k])
@@ -176,7 +197,7 @@ def report_numbers(name: str, ledger_root: Path, np_ranks: int = 1,
     cells, split, packs = [], {}, {}
     for c in camp.cells:
         today = ledger.decks_digest(camp.base_protocol(c), np_ranks)
-        split[c.name] = by_cell(records, c.name, today)
+        split[c.name] = by_cell(records, c.name, today, ledger.mesh_digest(camp.base_protocol(c)))
         packs[c.name] = {r.pack: pack_of_record(r, probe=probe, optics=optics)
                          for r in split[c.name].pooled}
         cells.append(cell_block(c, split[c.name], list(packs[c.name].values())))
@@ -201,20 +222,22 @@ def describe(out: dict[str, Any]) -> list[str]:
                      f"F = {_pm(c, 'F_avg')}"
                      + ("  (mixes decks: " + ", ".join(f"{k[:8]} x{v}" for k, v in
                                                        c["decks_counts"].items()) + ")"
-                        if c["mixes_decks"] else ""))
+                        if c["mixes_decks"] else "")
+                     + (f"  ({len(c['duplicates'])} second record(s) of a pack that differ: "
+                        "not pooled)" if c["duplicates"] else ""))
     for p in out["paired"]:
         lines.append(f"  {p['cell']} - {p['base']} over {p['n_pairs']} pairs: "
                      f"d_beta = {_pmd(p, 'beta')}, d_alpha = {_pmd(p, 'alpha')}, "
                      f"d_F(t_w >= {LATE_TW}) = {_pmd(p, 'F_late')}, cost x"
-                     f"{fmt(p['cost_ratio'])}")
+                     f"{fmt(p['cost_ratio'])}"
+                     + (f"  (packs {p['pairs_not_sharing_their_pack']} left out: their shared "
+                        "stages differ)" if p["pairs_not_sharing_their_pack"] else ""))
     return lines
 
 
 def _pm(c: dict[str, Any], name: str) -> str:
-    m, s, n = c.get(f"{name}_mean"), c.get(f"{name}_sem"), c.get(f"{name}_n")
-    if m is None:
-        return "n/a"
-    return f"{fmt(m)} ± {fmt(s, 2)} ({n})" if s is not None else f"{fmt(m)} ({n})"
+    return mean_sem(c.get(f"{name}_mean"), c.get(f"{name}_sem"), c.get(f"{name}_n"),
+                    missing="n/a", packs="")
 
 
 def _pmd(p: dict[str, Any], name: str) -> str:

@@ -1,6 +1,6 @@
 """``taplab campaign run``: the missing packs of campaigns, run, analysed and recorded.
 
-The choice of packs and their running are :mod:`taplab.workflow.campaign_run`'s; here each
+The choice of packs and their running are :mod:`taplab.workflow.campaign_schedule`'s; here each
 finished pack is analysed, fitted and filed in the ledger
 (:func:`taplab.analysis.pipeline.campaign_record.record_pack`) as soon as it finishes, so that
 a campaign run killed later loses nothing that finished.
@@ -13,7 +13,7 @@ from pathlib import Path
 
 from taplab.analysis.pipeline.campaign_record import record_pack
 from taplab.workflow import campaign as cp
-from taplab.workflow import campaign_run as cr
+from taplab.workflow import campaign_schedule as cr
 from taplab.workflow import ledger, replicas
 from taplab.workflow.errors import InputError
 
@@ -47,7 +47,7 @@ def run_campaigns(names: Sequence[str], budget_s: float, ledger_root: Path, runs
     names
         Campaign names or files; their packs compete by priority.
     budget_s
-        Wall-clock seconds (:func:`taplab.workflow.campaign_run.parse_duration`).
+        Wall-clock seconds (:func:`taplab.workflow.campaign_schedule.parse_duration`).
     ledger_root, runs_root
         The ledger, and the root of the packs' run directories
         (``RUNS/CAMPAIGN/CELL/replica=K``).

@@ -32,7 +32,8 @@ import numpy as np
 from taplab.analysis import aging
 from taplab.analysis import replica_stats as rs
 from taplab.analysis.figures import replicas as figs
-from taplab.analysis.pipeline.fit import aging_block, fmt
+from taplab.analysis.pipeline.fit import aging_block
+from taplab.analysis.pipeline.numtext import mean_sem
 from taplab.analysis.pipeline.packs import (
     SCALARS,
     TW_COMPARE,
@@ -156,10 +157,7 @@ def pm(out: dict[str, Any], name: str, key: str | None = None) -> str:
     mean, sem, n = (out[f"{name}_{p}"] for p in ("mean", "sem", "n"))
     if key is not None:
         mean, sem, n = mean[key], sem[key], n[key]
-    if mean is None:
-        return "n/a"
-    return f"{fmt(mean, 4)} ± {fmt(sem, 2)} ({n} packs)" if sem is not None \
-        else f"{fmt(mean, 4)} (1 pack)"
+    return mean_sem(mean, sem, n, digits=4, missing="n/a")
 
 
 def figures(fig_dir: Path, runs: list[Pack], fits: list[dict[str, Any] | None],

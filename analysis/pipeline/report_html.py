@@ -138,6 +138,15 @@ def _cell(value: Any) -> str:
     return fmt(value)
 
 
+def table_html(head: Sequence[str], rows: Sequence[Sequence[Any]], css: str = "") -> str:
+    """A plain table: a header row, then rows of cells (text, escaped; None as ``—``)."""
+    th = "".join(f"<th>{html.escape(str(h))}</th>" for h in head)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape('—' if c is None else str(c))}</td>"
+                                    for c in r) + "</tr>" for r in rows)
+    cls = f' class="{html.escape(css)}"' if css else ""
+    return f"<table{cls}><thead><tr>{th}</tr></thead><tbody>{body}</tbody></table>"
+
+
 def kv_html(rows: Iterable[tuple[str, str]]) -> str:
     """(key, text) rows as a two-column table that wraps its cells to the page's width."""
     body = "".join(f'<tr><td class="key">{html.escape(k)}</td><td>{html.escape(v)}</td></tr>'

@@ -15,6 +15,7 @@ from typing import Any
 
 from taplab.analysis.pipeline.fit import FIT_JSON
 from taplab.analysis.pipeline.packs import SCALARS
+from taplab.analysis.pipeline.report_html import table_html
 from taplab.workflow import replicas, store
 
 REPORT_NAME = "report.html"
@@ -32,10 +33,7 @@ def _fmt(v: Any, digits: int = 4) -> str:
 
 
 def _table(head: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(c))}</td>" for c in r) + "</tr>"
-                   for r in rows)
-    return f"<table><thead><tr>{th}</tr></thead><tbody>{body}</tbody></table>"
+    return table_html(head, [[_fmt(c) for c in r] for r in rows])
 
 
 def replica_sections(root: str | Path) -> list[tuple[str, str]]:

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from taplab.workflow import campaign as cp
-from taplab.workflow import ledger, store
+from taplab.workflow import ledger, provenance, store
 from taplab.workflow.derived import RECORD
 from taplab.workflow.errors import InputError, TaplabError
 from taplab.workflow.layout import SUMMARY
@@ -80,7 +80,10 @@ def parse_duration(text: str) -> float:
     s = str(text).strip().lower()
     parts = re.fullmatch(r"(?:(\d+(?:\.\d+)?)d)?(?:(\d+(?:\.\d+)?)h)?(?:(\d+(?:\.\d+)?)m)?"
                          r"(?:(\d+(?:\.\d+)?)s?)?", s) if s else None
-    if parts is None or not any(parts.groups()):
+    # a bare number after a unit ("1h30") is ambiguous: minutes or seconds?
+    bare_after_unit = parts is not None and parts.group(4) and not s.endswith("s") and any(
+        parts.group(k) for k in (1, 2, 3))
+    if parts is None or not any(parts.groups()) or bare_after_unit:
         raise InputError("--budget", text, "a duration such as 90m, 8h, 1h30m, 2.5h or 3600s")
     d, h, m, sec = (float(g) if g else 0.0 for g in parts.groups())
     total = 86400 * d + 3600 * h + 60 * m + sec
@@ -138,7 +141,7 @@ def speed_here(records: Sequence[ledger.Record], runs_root: Path) -> tuple[float
     here = speed_of_runs(runs_root)
     if here:
         return here, "measured on this machine (its run directories)"
-    me = ledger.machine().get("machine_id")
+    me = provenance.machine().get("machine_id")
     mine = [r.data["cost"].get("speed") for r in records
             if (r.data.get("machine") or {}).get("machine_id") == me]
     mine = [s for s in mine if s]
@@ -177,9 +180,10 @@ def missing(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path
     for c in cells:
         base = camp.base_protocol(c)
         decks = ledger.decks_digest(base, np_ranks)
+        mesh = ledger.mesh_digest(base)
         plan = cp.planned_particle_steps(base)
         est, how = cell_estimate(c, records, decks, plan)
-        have = {r.pack for r in records if r.cell == c.name and r.decks == decks}
+        have = {r.pack for r in records if r.cell == c.name and r.ran_on(decks, mesh)}
         packs = [pack] if pack is not None else range(1, c.packs + 1)
         for k in packs:
             proto = camp.protocol(c, k)
@@ -250,6 +254,12 @@ def run(tasks: Sequence[Task], budget_s: float, jobs: int, np_ranks: int,
             return Outcome(task, summary, on_done(task, task.out))
         except TaplabError as exc:
             return Outcome(task, error=exc)
+        except Exception as exc:
+            # a bug in one pack's analysis: named, its run directory kept, the other packs go
+            # on (exit 1: not the user's input)
+            return Outcome(task, error=TaplabError(
+                f"{task.name}: {type(exc).__name__}: {exc} (its run directory {task.out} is "
+                "kept; `taplab analyze` and `taplab fit` on it show where)"))
 
     running: dict[Future, Task] = {}
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
@@ -282,10 +292,8 @@ def run(tasks: Sequence[Task], budget_s: float, jobs: int, np_ranks: int,
                     out.outcomes.append(f.result())
     left = budget_s - (time.monotonic() - t0)
     for t in pending:
-        est = t.left_steps / speed()
-        out.skipped.append((t, f"estimated {hours(est)} here, {hours(max(left, 0))} of the "
-                               "budget left" if est > left else "shares its preparation with "
-                               "a pack that did not finish"))
+        out.skipped.append((t, f"estimated {hours(t.left_steps / speed())} here, "
+                               f"{hours(max(left, 0))} of the budget left"))
     return out
 
 
@@ -315,8 +323,9 @@ def status(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path,
     for c in camp.cells:
         base = camp.base_protocol(c)
         decks = ledger.decks_digest(base, np_ranks)
+        mesh = ledger.mesh_digest(base)
         mine = [r for r in records if r.cell == c.name and not r.duplicate]
-        today = [r for r in mine if r.decks == decks]
+        today = [r for r in mine if r.ran_on(decks, mesh)]
         done_packs = sorted({r.pack for r in today})
         est, how = cell_estimate(c, records, decks, cp.planned_particle_steps(base))
         left_packs = [k for k in range(1, c.packs + 1) if k not in done_packs]
@@ -327,7 +336,7 @@ def status(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path,
             "name": c.name, "priority": c.priority, "base": c.base,
             "packs_wanted": c.packs, "packs_done": len(done_packs),
             "packs_passing": sum(1 for r in today if r.controls_passed is True),
-            "packs_on_other_decks": len({r.pack for r in mine if r.decks != decks}),
+            "packs_on_other_decks": len({r.pack for r in mine if not r.ran_on(decks, mesh)}),
             "duplicates": sum(1 for r in records if r.cell == c.name and r.duplicate),
             "n_particles": cp.n_particles(base), "gentle_taps": cp.gentle_taps(base),
             "particle_steps_done": sum(r.particle_steps for r in today),
