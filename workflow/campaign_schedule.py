@@ -154,16 +154,29 @@ def speed_here(records: Sequence[ledger.Record], runs_root: Path) -> tuple[float
     return NOMINAL_SPEED, "a nominal guess (nothing measured yet)"
 
 
+def plan_factor(camp: cp.Campaign, records: Sequence[ledger.Record]) -> float:
+    """How much the campaign's recorded packs cost over their plans (median over cells with
+    records; 1 without any): the plan omits relaxations beyond the minimum and rests that run
+    past their first quiet taps, by the same share in cells of one scene."""
+    ratios = []
+    for c in camp.cells:
+        steps = [r.particle_steps for r in records if r.cell == c.name and r.particle_steps > 0]
+        if steps:
+            ratios.append(statistics.median(steps) /
+                          cp.planned_particle_steps(camp.base_protocol(c)))
+    return float(statistics.median(ratios)) if ratios else 1.0
+
+
 def cell_estimate(cell: cp.Cell, records: Sequence[ledger.Record], decks: str,
-                  plan: float) -> tuple[float, str]:
+                  plan: float, factor: float = 1.0) -> tuple[float, str]:
     """A pack's particle-steps: the median of the cell's records on these decks, else the
-    median of all its records, else the plan."""
+    median of all its records, else the plan times ``factor`` (:func:`plan_factor`)."""
     mine = [r.particle_steps for r in records if r.cell == cell.name and r.decks == decks]
     mine = mine or [r.particle_steps for r in records if r.cell == cell.name]
     mine = [s for s in mine if s > 0]
     if mine:
         return float(statistics.median(mine)), "records"
-    return plan, "plan"
+    return plan * factor, "plan"
 
 
 def missing(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path,
@@ -176,13 +189,14 @@ def missing(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path
     then rerun and its record compared).
     """
     cells = [camp.cell(cell)] if cell is not None else camp.cells
+    factor = plan_factor(camp, records)
     tasks = []
     for c in cells:
         base = camp.base_protocol(c)
         decks = ledger.decks_digest(base, np_ranks)
         mesh = ledger.mesh_digest(base)
         plan = cp.planned_particle_steps(base)
-        est, how = cell_estimate(c, records, decks, plan)
+        est, how = cell_estimate(c, records, decks, plan, factor)
         have = {r.pack for r in records if r.cell == c.name and r.ran_on(decks, mesh)}
         packs = [pack] if pack is not None else range(1, c.packs + 1)
         for k in packs:
@@ -319,6 +333,7 @@ def status(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path,
     """
     speed, speed_from = speed_here(records if machine_records is None else machine_records,
                                    runs_root)
+    factor = plan_factor(camp, records)
     cells = []
     for c in camp.cells:
         base = camp.base_protocol(c)
@@ -327,7 +342,7 @@ def status(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path,
         mine = [r for r in records if r.cell == c.name and not r.duplicate]
         today = [r for r in mine if r.ran_on(decks, mesh)]
         done_packs = sorted({r.pack for r in today})
-        est, how = cell_estimate(c, records, decks, cp.planned_particle_steps(base))
+        est, how = cell_estimate(c, records, decks, cp.planned_particle_steps(base), factor)
         left_packs = [k for k in range(1, c.packs + 1) if k not in done_packs]
         left = sum(max(0.0, est - done_in_run_dir(cp.pack_dir(runs_root, camp, c.name, k),
                                                    cp.n_particles(base)))
