@@ -107,7 +107,8 @@ def test_a_pack_run_again_gives_the_same_record_and_a_changed_one_is_kept_apart(
     assert main(args) == 0
     assert "record same" in capsys.readouterr().out
     path = next(r.path for r in ledger.read_records(campaign["ledger"], "tiny") if r.pack == 2)
-    data = json.loads(path.read_text())
+    original = path.read_text()
+    data = json.loads(original)
     data["digest"] = "0" * 64  # as if the first record had other physics
     path.write_text(json.dumps(data))
     assert main(args) == 0
@@ -117,10 +118,12 @@ def test_a_pack_run_again_gives_the_same_record_and_a_changed_one_is_kept_apart(
     assert sorted(r.duplicate for r in recs) == [False, True]
     assert main(["campaign", "status", str(campaign["file"]), *_args(campaign)]) == 0
     assert "differ from the first" in capsys.readouterr().out
-    for r in recs:  # leave the ledger as the other tests expect it
-        if r.duplicate:
-            r.path.unlink()
-            r.arrays_path.unlink()
+    # the second record's physics is the first's real one: it shares the arrays file (named by
+    # that digest) rather than writing a copy
+    first, second = sorted(recs, key=lambda r: r.duplicate)
+    assert second.arrays_path == first.arrays_path
+    second.path.unlink()  # leave the ledger as the other tests expect it
+    path.write_text(original)
 
 
 def test_a_pack_the_budget_cannot_hold_is_not_started(campaign, capsys):
