@@ -125,6 +125,9 @@ def status_command(args: argparse.Namespace) -> int:
     for row in (head, *rows):
         print("  ".join(str(x).ljust(w) for x, w in zip(row, widths, strict=True)))
     for c in st["cells"]:
+        if c["packs_under_way"]:
+            print(f"  {c['name']}: pack(s) {', '.join(map(str, c['packs_under_way']))} under way "
+                  f"in {args.runs} (a run resumes there; gone with the machine, it is rerun)")
         if c["packs_on_other_decks"]:
             print(f"  {c['name']}: {c['packs_on_other_decks']} pack(s) recorded on other decks "
                   "(older code): kept apart, rerun on today's")

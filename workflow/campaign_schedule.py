@@ -344,6 +344,8 @@ def status(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path,
         done_packs = sorted({r.pack for r in today})
         est, how = cell_estimate(c, records, decks, cp.planned_particle_steps(base), factor)
         left_packs = [k for k in range(1, c.packs + 1) if k not in done_packs]
+        under_way = [k for k in left_packs
+                     if (cp.pack_dir(runs_root, camp, c.name, k) / SUMMARY).is_file()]
         left = sum(max(0.0, est - done_in_run_dir(cp.pack_dir(runs_root, camp, c.name, k),
                                                    cp.n_particles(base)))
                    for k in left_packs)
@@ -357,6 +359,7 @@ def status(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path,
             "particle_steps_done": sum(r.particle_steps for r in today),
             "particle_steps_left": left, "particle_steps_per_pack": est,
             "estimate_from": how, "time_left_s": left / speed,
+            "packs_under_way": under_way,
             "decks_sha256": decks})
     return {"campaign": camp.name, "speed_particle_steps_per_s": speed,
             "speed_from": speed_from, "cells": cells,
