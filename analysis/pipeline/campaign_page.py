@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from taplab.analysis import replica_stats as rs
 from taplab.analysis.figures import campaign as cfigs
+from taplab.analysis.figures import fit as fit_figures
 from taplab.analysis.figures import replicas as rfigs
 from taplab.analysis.pipeline import pack_set
 from taplab.analysis.pipeline.numtext import mean_sem, num
@@ -36,6 +37,8 @@ CAPTIONS = {
     "campaign_cells_tau.png": "tau(t_w) of each cell: every pack (thin) and the mean ± sem",
     "campaign_exponents.png": "alpha and beta per cell, mean ± sem over passing packs (x: all "
                               "packs), beside the paper's",
+    "campaign_exponents_phi.png": "alpha and beta against phi_s, mean ± sem over each cell's "
+                                  "passing packs, beside the experiment's",
     "campaign_paired.png": "each knob's paired effect by pack on beta, alpha and the late F",
     "campaign_tau_vs_F.png": "the exponent of tau against F(> s): the mean of each cell's "
                              "passing packs' own, with its Student-t 95 % interval; the trap "
@@ -64,6 +67,14 @@ def figures(fig_dir: Path, numbers: Mapping[str, Any],
     if panels:
         out.append(rfigs.tau_vs_tw(panels, fig_dir / "campaign_cells_tau.png"))
     out.append(cfigs.exponents(cells, fig_dir / "campaign_exponents.png"))
+    # beta(phi_s) and alpha(phi_s), the paper's Fig. 3 read as exponents, when cells differ in
+    # phi_s (the fig3 campaign's compactions)
+    rows = [{"phi_s": c.get("phi_s_mean"), "phi_s_sem": c.get("phi_s_sem"),
+             **{k: c.get(f"{k}_mean") for k in ("alpha", "beta")},
+             **{f"{k}_sem": c.get(f"{k}_sem") for k in ("alpha", "beta")}} for c in cells]
+    phis = {round(r["phi_s"], 3) for r in rows if r["phi_s"] is not None}
+    if len(phis) > 1:
+        out.append(fit_figures.exponents_vs_phi(rows, fig_dir / "campaign_exponents_phi.png"))
     if numbers["paired"]:
         out.append(cfigs.paired_effects(numbers["paired"], fig_dir / "campaign_paired.png"))
     out.append(cfigs.tau_vs_F(cells, fig_dir / "campaign_tau_vs_F.png"))
