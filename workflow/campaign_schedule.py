@@ -364,7 +364,10 @@ def status(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path,
     return {"campaign": camp.name, "speed_particle_steps_per_s": speed,
             "speed_from": speed_from, "cells": cells,
             "records": [{"cell": r.cell, "pack": r.pack, "seed": r.data["seed"],
-                         "commit": (r.data.get("commit") or {}).get("id"),
+                         # the code that ran the pack (its last segment's), else the one
+                         # that filed it (records made before segments kept theirs)
+                         "commit": ((r.data.get("commits_ran") or [None])[-1]
+                                    or r.data.get("commit") or {}).get("id"),
                          "n_particles": r.data["n_particles"],
                          "gentle_taps": r.data["gentle_taps"],
                          "controls_passed": r.controls_passed,
