@@ -8,6 +8,7 @@ a campaign run killed later loses nothing that finished.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -73,9 +74,11 @@ def run_campaigns(names: Sequence[str], budget_s: float, ledger_root: Path, runs
         return cr.speed_here(records, runs_root)[0]
 
     def on_done(task: cr.Task, run_dir: Path) -> ledger.Written:
+        t0 = time.monotonic()
         written = record_pack(task.campaign, task.cell, task.pack, run_dir, ledger_root,
                               np_ranks)
-        say(f"{task.name}: record {written.status}: {written.path}"
+        say(f"{task.name}: record {written.status}: {written.path} (analysed, fitted and "
+            f"filed in {time.monotonic() - t0:.0f} s)"
             + (f" (differs from {written.other.name})" if written.other else ""))
         return written
 
