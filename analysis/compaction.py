@@ -135,14 +135,19 @@ def fit_compaction(taps: dict[str, np.ndarray], stage: str | None, label: str
     use, which, short, why_not = compaction_taps(taps, stage)
     n_fit = n_all[use] if why_not is None else n_all[:0]
     span = [int(n_fit.min()), int(n_fit.max())] if n_fit.size else None
-    out: dict = {"column": col, "taps": which, "n_taps": int(use.sum()), "n_range": span}
+    # the laws count the taps of the compaction they describe: from the protocol's first tap
+    # for the strong taps, from the probe's first for a loose pack compacting under it (the
+    # rest's null taps before it compact nothing)
+    offset = float(n_fit.min() - 1) if n_fit.size and which == PROBE[0] else 0.0
+    out: dict = {"column": col, "taps": which, "n_taps": int(use.sum()), "n_range": span,
+                 "n_offset": offset}
     results = {}
     for key, fn in (("knight", fits.fit_knight), ("stretched", fits.fit_compaction_stretched)):
         if why_not is not None:
             out[key] = {"success": False, "message": why_not}
             continue
         try:
-            r = fn(n_fit, phi[use])
+            r = fn(n_fit - offset, phi[use])
         except InputError as exc:
             out[key] = {"success": False, "message": str(exc)}
             continue
@@ -150,7 +155,8 @@ def fit_compaction(taps: dict[str, np.ndarray], stage: str | None, label: str
         out[key] = r.as_dict()
     first_probe = np.nonzero(names == stage)[0] if stage is not None else np.zeros(0, int)
     curve = {"n": n_all, "phi": phi, "label": f"{label} ({col})", "fits": results,
-             "n_fit": n_fit, "fitted_to": f"taps {span[0]}–{span[1]} ({short})" if span else "",
+             "n_fit": n_fit, "n_offset": offset,
+             "fitted_to": f"taps {span[0]}–{span[1]} ({short})" if span else "",
              "note": why_not or "",
              "n_probe": float(n_all[first_probe[0]]) if first_probe.size else None}
     return out, curve

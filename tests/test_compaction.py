@@ -117,3 +117,21 @@ def test_the_figure_draws_each_law_over_the_taps_it_was_fitted_to_and_says_which
         assert np.max(np.abs(y - knight_written_out(x))) < 1e-6
     finally:
         plt.close(fig)
+
+
+def test_a_loose_pack_rested_before_its_probe_counts_the_probes_own_taps() -> None:
+    """A rest of null taps before the probe compacts nothing: Knight's n is the probe's tap
+    count (fitted against the global tap number, n0 would come out shifted by the rest)."""
+    stage = np.array(["null"] * 12 + ["gentle"] * 30, dtype=object)
+    phi = np.concatenate([np.full(12, knight_written_out(np.array(0.0))),
+                          knight_written_out(np.arange(1, 31, dtype=float))])
+    taps = {"stage": stage, "phi_bulk": phi,
+            "amplitude_m": np.where(stage == "null", 0.0, 5e-8)}
+    block, curve = fit_compaction(taps, "gentle", "loose, rested")
+    assert block["n_range"] == [13, 42] and block["n_offset"] == 12.0
+    for name, value in KNIGHT.items():
+        assert block["knight"][name] == pytest.approx(value, rel=1e-4), name
+    # the drawn law passes through the data at the probe's taps
+    r = curve["fits"]["knight"]
+    np.testing.assert_allclose(r.predict(curve["n_fit"] - curve["n_offset"]), phi[12:],
+                               atol=1e-6)

@@ -137,7 +137,8 @@ def draw_compaction(ax, curves: Sequence[dict]) -> None:
             r = c.get("fits", {}).get(name)
             if r is None or not r.success:
                 continue
-            ax.plot(nn, r.predict(nn), style, color=col, lw=1,
+            # a law fitted to the probe's own taps counts them from its first
+            ax.plot(nn, r.predict(nn - c.get("n_offset", 0.0)), style, color=col, lw=1,
                     label=f"{name}, fitted to {fitted_to}: $\\phi_f$ = {r['phi_f']:.4f}, "
                           f"$\\chi^2_\\nu$ = {r.reduced_chi2:.2g}")
     ax.set_xscale("log")
