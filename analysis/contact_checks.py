@@ -50,11 +50,15 @@ The checks:
   so it runs along -history on most contacts, and contacts that slide share |F_t| / |F_n| =
   mu exactly (a friction other than the one given is proven when many share another value).
 
-Each function returns a list of problems (empty when all is well), each naming the file,
-snapshot, line and field of the worst contact.
+Each check gives a list of problems (empty when all is well), each naming the file,
+snapshot, line and field of the worst contact; :func:`spring_check` says too which of the
+cap and rest rules the snapshot let it apply (a snapshot with neither capped contacts nor
+contacts at rest cannot tell a wrong E or nu, and the survey says so).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from taplab.analysis.contacts import Material
@@ -127,6 +131,30 @@ def check_history(snap: Snapshot) -> list[str]:
 
 def check_spring(snap: Snapshot, material: Material, r_eff: np.ndarray, slack: float = 0.0
                  ) -> list[str]:
+    """The problems :func:`spring_check` finds (see there)."""
+    return spring_check(snap, material, r_eff, slack).problems
+
+
+@dataclass(frozen=True)
+class SpringCheck:
+    """What :func:`spring_check` found, and which rules the snapshot let it apply.
+
+    Attributes
+    ----------
+    problems
+        The problems found, empty when the data agree with the material.
+    tested
+        The rules that had the contacts they need: ``"cap"`` (at least :data:`SLIDING_MIN`
+        capped contacts bound k_t from both sides) and ``"rest"`` (contacts at rest give
+        Y*). Without either, E and nu were not tested: the snapshot cannot tell them.
+    """
+
+    problems: list[str]
+    tested: tuple[str, ...]
+
+
+def spring_check(snap: Snapshot, material: Material, r_eff: np.ndarray, slack: float = 0.0
+                 ) -> SpringCheck:
     """The normal force, the spring and the tangential force against the material given.
 
     Parameters
@@ -144,20 +172,21 @@ def check_spring(snap: Snapshot, material: Material, r_eff: np.ndarray, slack: f
 
     Returns
     -------
-    list of str
-        The problems found (module docstring), empty when the data agree with the material.
+    SpringCheck
+        The problems found (module docstring) and the rules applied.
     """
     c = snap.columns
     if "force_normal" not in c or "overlap" not in c or not len(snap):
-        return []
+        return SpringCheck([], ())
     overlap = np.asarray(c["overlap"], float)
     kn, kt = material.stiffness(overlap, r_eff)
     fn = np.linalg.norm(np.asarray(c["force_normal"], float), axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         q = fn / (kn * overlap)
-    problems = _check_rest(snap, material, np.where(overlap > 0, q, np.nan), slack)
+    problems, at_rest = _check_rest(snap, material, np.where(overlap > 0, q, np.nan), slack)
+    tested = ("rest",) if at_rest else ()
     if "history" not in c or "force_tangential" not in c:
-        return problems
+        return SpringCheck(problems, tested)
     hu, hn = _unit(np.asarray(c["history"][:, :3], float))
     tu, ft = _unit(np.asarray(c["force_tangential"], float))
     both = (ft > 0) & (hn > 0)
@@ -170,8 +199,10 @@ def check_spring(snap: Snapshot, material: Material, r_eff: np.ndarray, slack: f
                 f"{snap.where(k, 'history')}: the tangential force is along -history on only "
                 f"{int(along.sum())} of {int(both.sum())} contacts (F_t = -k_t history + a "
                 "dashpot): the history columns are not the tangential spring")
-            return problems
-    problems += _check_cap(snap, material, kt * hn, fn, ft, both & (cos > 1 - PARALLEL), slack)
+            return SpringCheck(problems, tested)
+    cap, capped = _check_cap(snap, material, kt * hn, fn, ft, both & (cos > 1 - PARALLEL), slack)
+    problems += cap
+    tested = (("cap",) if capped else ()) + tested
     spring = both & (cos > 1 - PARALLEL) & (fn > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = ft / fn
@@ -182,19 +213,23 @@ def check_spring(snap: Snapshot, material: Material, r_eff: np.ndarray, slack: f
             f"{snap.where(k, 'force_tangential')}: contacts slide at |F_t| / |F_n| = "
             f"{', '.join(f'{m:.5g}' for m in mu_seen)} (a sliding contact has |F_t| = mu |F_n| "
             f"exactly), not at --friction {material.friction:g}")
-    return problems
+    return SpringCheck(problems, tested)
 
 
-def _check_rest(snap: Snapshot, material: Material, q: np.ndarray, slack: float) -> list[str]:
-    """The contacts at rest, if the snapshot shows them, against the Hertz spring given."""
+def _check_rest(snap: Snapshot, material: Material, q: np.ndarray, slack: float
+                ) -> tuple[list[str], bool]:
+    """The contacts at rest, if the snapshot shows them, against the Hertz spring given;
+    and whether it shows them."""
     use = np.flatnonzero(np.isfinite(q) & (q > 0))
     need = max(REST_MIN, int(np.ceil(REST_SHARE * len(use))))
     if len(use) < need:
-        return []
+        return [], False
     value, members = _largest_group(q[use], REST_WIDTH)
+    if len(members) < need:
+        return [], False
     # an estimated R* (high by up to 2 slack) puts |F_n| / (k_n delta) low by up to slack
-    if len(members) < need or abs(value - 1.0) <= NORMAL_TOLERANCE + slack:
-        return []
+    if abs(value - 1.0) <= NORMAL_TOLERANCE + slack:
+        return [], True
     k = int(use[members[0]])
     return [f"{snap.where(k, 'force_normal')}: {len(members)} of {len(use)} contacts share "
             f"|F_n| = {value:.4g} k_n delta (within {REST_WIDTH:g}): they are at rest, where "
@@ -203,12 +238,13 @@ def _check_rest(snap: Snapshot, material: Material, q: np.ndarray, slack: float)
             f"the ratio), so the run's Y* is {value:.4g} times the one given: "
             "--youngs-modulus or --poisson are not the run's (at --poisson "
             f"{material.poisson_ratio:g} its E is {value * material.youngs_modulus:.4g} Pa), "
-            "or the columns are not what the keywords say"]
+            "or the columns are not what the keywords say"], True
 
 
 def _check_cap(snap: Snapshot, material: Material, spring: np.ndarray, fn: np.ndarray,
-               ft: np.ndarray, parallel: np.ndarray, slack: float) -> list[str]:
-    """The spring k_t |history| against the cap mu |F_n| that LIGGGHTS applied (docstring)."""
+               ft: np.ndarray, parallel: np.ndarray, slack: float) -> tuple[list[str], bool]:
+    """The spring k_t |history| against the cap mu |F_n| that LIGGGHTS applied (docstring);
+    and whether enough contacts are capped to bound it."""
     mu = material.friction
     with np.errstate(invalid="ignore", divide="ignore"):
         mob = spring / (mu * fn)
@@ -217,7 +253,7 @@ def _check_cap(snap: Snapshot, material: Material, spring: np.ndarray, fn: np.nd
     capped = ok & parallel & (np.abs(share - 1.0) <= CAP_WIDTH)
     n_capped = int(capped.sum())
     if n_capped < SLIDING_MIN:
-        return []
+        return [], False
     free = ok & ~capped
     problems = []
     tail = ("(k_t = 8 G* sqrt(R* delta), G* = E / (4 (2 - nu) (1 + nu))): --youngs-modulus or "
@@ -243,7 +279,7 @@ def _check_cap(snap: Snapshot, material: Material, spring: np.ndarray, fn: np.nd
             "on this line), but LIGGGHTS writes |F_t| = mu |F_n| only where the spring exceeds "
             f"the cap: the k_t of the material given is at most {high:.3g} times the run's "
             + tail)
-    return problems
+    return problems, True
 
 
 def _outliers(n: int) -> int:

@@ -233,3 +233,38 @@ def test_the_deck_gives_the_golden_dumps(tmp_path, liggghts_bin):
     for made, kept in (("damped_pairs.dump", PAIRS), ("damped_atoms.dump", ATOMS)):
         with gzip.open(kept, "rb") as fh:
             assert (tmp_path / made).read_bytes() == fh.read()
+
+
+def without_rows(src: Path, dst: Path, drop) -> Path:
+    """A one-snapshot dump without the rows whose index is in ``drop`` (the count mended)."""
+    lines = read_lines(src)
+    head = next(k for k, line in enumerate(lines) if line.startswith(("ITEM: ENTRIES",
+                                                                       "ITEM: CONTACTS")))
+    count = next(k for k, line in enumerate(lines) if line.startswith("ITEM: NUMBER OF"))
+    body = [row for k, row in enumerate(lines[head + 1:]) if k not in drop]
+    lines[count + 1] = f"{len(body)}\n"
+    dst.write_text("".join(lines[:head + 1] + body))
+    return dst
+
+
+def test_a_snapshot_that_cannot_tell_the_material_says_so(capsys, tmp_path):
+    # each growing state is tested by the cap, the settled one by the cap and its contacts
+    # at rest; a growing state without its capped contacts (and none at rest) tests neither,
+    # and a modulus 10x off then passes: the survey must say that E and nu went unchecked
+    got, err = rows(capsys, PAIRS, "--columns", KEYS, *MAT, "--atoms", ATOMS)
+    assert [r["material_checked"] for r in got["snapshots"]] == ["cap"] * 3 + ["cap+rest"]
+    assert got["files"][0]["material_checked"] == 4 and err == ""
+    first = snapshots(PAIRS, tmp_path / "first.dump", {0})
+    snap = next(iter_local(first, KEYS.split(",")))
+    c = snap.columns
+    capped = np.abs(np.linalg.norm(c["force_tangential"], axis=1)
+                    / (MU * np.linalg.norm(c["force_normal"], axis=1)) - 1) < 3e-5
+    assert capped.sum() >= 5
+    bare = without_rows(first, tmp_path / "bare.dump", set(np.flatnonzero(capped).tolist()))
+    for e in (E, 10 * E):
+        got, err = rows(capsys, bare, "--columns", KEYS, *material(e), "--atoms", ATOMS)
+        assert [r["material_checked"] for r in got["snapshots"]] == ["none"]
+        assert got["files"][0]["material_checked"] == 0
+        assert "bare.dump: no snapshot has 5 contacts at the Coulomb cap" in err
+        assert "the material given was not checked" in err
+        assert len(got["warnings"]) == 1

@@ -160,10 +160,12 @@ class FileInfo:
     kind: str = ""
     snapshots: int = 0
     incomplete: dict | None = None
+    #: Snapshots in which the cap or rest rule could test E and nu.
+    material_checked: int = 0
 
     def as_dict(self) -> dict:
         return {"path": self.path, "kind": self.kind, "snapshots": self.snapshots,
-                "incomplete": self.incomplete}
+                "incomplete": self.incomplete, "material_checked": self.material_checked}
 
 
 @dataclass
@@ -284,8 +286,11 @@ class Survey:
         file), ``timestep``, the statistics of :meth:`RestStateStats.summary
         <taplab.analysis.contacts.RestStateStats.summary>`, ``radius_source`` (the source of
         most R*: see :mod:`taplab.analysis.contact_radii`), ``radius_sources`` (counts),
-        ``n_estimated_radii``; with walls ``walls_file`` and ``walls_index``, with atoms
-        ``atoms_timestep``. ``infos`` and ``warnings`` fill as the rows are made."""
+        ``n_estimated_radii``, ``material_checked`` (the rules of
+        :func:`~taplab.analysis.contact_checks.spring_check` that could test E and nu:
+        ``cap``, ``rest``, ``cap+rest`` or ``none``); with walls ``walls_file`` and
+        ``walls_index``, with atoms ``atoms_timestep``. ``infos`` and ``warnings`` fill as
+        the rows are made."""
         o = self.options
         atoms = (StepMatcher(o.atoms, lambda: iter_custom(o.atoms),
                              lambda e: self._truncated(e, None)) if o.atoms else None)
@@ -305,7 +310,16 @@ class Survey:
                     break
                 info.snapshots += 1
                 info.kind = info.kind or snap.kind
-                yield self._row(snap, info, atoms, walls)
+                row = self._row(snap, info, atoms, walls)
+                if row.get("material_checked", "none") != "none":
+                    info.material_checked += 1
+                yield row
+            if info.snapshots and not info.material_checked and o.checks:
+                self._warn(("untested", path),
+                           f"{path}: no snapshot has {checks.SLIDING_MIN} contacts at the "
+                           "Coulomb cap or a share at rest, the two things that can prove "
+                           "--youngs-modulus and --poisson wrong: the material given was not "
+                           "checked (only the history's direction and the friction were)")
 
     def _truncated(self, exc: TruncatedDumpError, info: FileInfo | None) -> None:
         if self.options.strict:
@@ -409,15 +423,18 @@ class Survey:
         forces = contact_forces(o.material, pcols, wcols, wall_radii=r_wall,
                                 pair_r_eff=None if pr is None else pr.r_eff)
         problems = []
-        if pcols is not None:
-            slack = pr.bound / 2 if pr.n_estimated else 0.0
-            problems += checks.check_history(pairs)
+        tested: set[str] = set()
+        for snap, cols, r_eff, slack in (
+                (pairs, pcols, None if pr is None else pr.r_eff,
+                 pr.bound / 2 if pr is not None and pr.n_estimated else 0.0),
+                (walls, wcols, r_wall, 0.0)):
+            if cols is None:
+                continue
+            problems += checks.check_history(snap)
             if not unknown:
-                problems += checks.check_spring(pairs, o.material, pr.r_eff, slack)
-        if wcols is not None:
-            problems += checks.check_history(walls)
-            if not unknown:
-                problems += checks.check_spring(walls, o.material, r_wall)
+                found = checks.spring_check(snap, o.material, r_eff, slack)
+                problems += found.problems
+                tested.update(found.tested)
         if problems and o.checks:
             raise DataError("\n".join(problems) + "\n(--no-check reports this as a warning)")
         for text in problems:
@@ -442,6 +459,7 @@ class Survey:
                                 pr.main_source if pr else counts.get("walls", "none"))
         out["radius_sources"] = counts
         out["n_estimated_radii"] = 0 if pr is None else pr.n_estimated
+        out["material_checked"] = "+".join(sorted(tested)) or "none"
         return out
 
 
