@@ -138,7 +138,6 @@ class Runner:
         scene = proto.scene
         lx, ly = scene.cell.window(scene.beads)
         self.window = Window(lx, ly, scene.cell.periodic_x, scene.cell.periodic_y)
-        self.dt, self.steps_per_period = scene.timestep()
         self.geometry = deck.geometry(scene, proto.stages[0].insert_phi)
         self._new_segments = 0
         self._volume: float | None = None
