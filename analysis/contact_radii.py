@@ -36,6 +36,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from taplab.analysis.contacts import reduced_radius
 from taplab.workflow.errors import DataError
 
 #: Where an R* came from (``pos``: a wall contact's |contact point - centre| + delta).
@@ -288,7 +289,7 @@ def pair_radii(cols: Mapping[str, np.ndarray], box=None, periodic=None, triclini
     if atoms is not None:
         ri = lookup(cols["id_i"], *atoms)
         rj = lookup(cols["id_j"], *atoms)
-        return PairRadii(ri * rj / (ri + rj), np.zeros(n, np.int8), ri + rj)
+        return PairRadii(reduced_radius(ri, rj), np.zeros(n, np.int8), ri + rj)
     if "pos_i" not in cols or "overlap" not in cols:
         return PairRadii(r_eff, source, sums)
     branch = branch_vectors(cols["pos_i"], cols["pos_j"], box, periodic, triclinic)
@@ -306,7 +307,7 @@ def pair_radii(cols: Mapping[str, np.ndarray], box=None, periodic=None, triclini
     if "contact_point" in cols:
         ri, rj = point_radii(cols["pos_i"], branch, overlap, cols["contact_point"], box,
                              periodic, triclinic)
-        take(ri * rj / (ri + rj), "contactPoint")
+        take(reduced_radius(ri, rj), "contactPoint")
         if "id_i" in cols:
             ok = np.isfinite(ri)
             radii.update(zip(cols["id_i"][ok].tolist(), ri[ok].tolist(), strict=True))
@@ -318,7 +319,7 @@ def pair_radii(cols: Mapping[str, np.ndarray], box=None, periodic=None, triclini
         ri = lookup(cols["id_i"], ids, rad)
         rj = lookup(cols["id_j"], ids, rad)
         with np.errstate(invalid="ignore"):
-            take(np.where((ri > 0) & (rj > 0), ri * rj / (ri + rj), np.nan), "network")
+            take(np.where((ri > 0) & (rj > 0), reduced_radius(ri, rj), np.nan), "network")
         radii.update(zip(ids[det].tolist(), rad[det].tolist(), strict=True))
     est = np.isnan(r_eff)
     bound = 0.0

@@ -96,6 +96,18 @@ class Material:
         return 4.0 / 3.0 * self.effective_youngs * root, 8.0 * self.effective_shear * root
 
 
+def reduced_radius(r_i: np.ndarray | float, r_j: np.ndarray | float | None = None
+                   ) -> np.ndarray:
+    """Hertz's R* = r_i r_j / (r_i + r_j) of two spheres; a sphere on a wall (``r_j`` None)
+    has R* = r_i. The one place R* is formed from radii: every stiffness and every Coulomb
+    range of the package rests on it."""
+    r_i = np.asarray(r_i, float)
+    if r_j is None:
+        return r_i
+    r_j = np.asarray(r_j, float)
+    return r_i * r_j / (r_i + r_j)
+
+
 def pair_effective_radius(pairs: Mapping[str, np.ndarray],
                           radius_of: Mapping[int, float] | None = None,
                           radii: tuple[np.ndarray, np.ndarray] | None = None,
@@ -114,11 +126,11 @@ def pair_effective_radius(pairs: Mapping[str, np.ndarray],
     """
     if radii is not None:
         ri, rj = (np.asarray(r, float) for r in radii)
-        return ri * rj / (ri + rj)
+        return reduced_radius(ri, rj)
     if radius_of is not None:
         ri = _radii_of(radius_of, pairs["id_i"], "id_i")
         rj = _radii_of(radius_of, pairs["id_j"], "id_j")
-        return ri * rj / (ri + rj)
+        return reduced_radius(ri, rj)
     d = np.asarray(pairs["pos_j"], float) - np.asarray(pairs["pos_i"], float)
     if period is None and box is not None:
         period = np.diff(np.asarray(box, float), axis=1)[:, 0]

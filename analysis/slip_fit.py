@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from taplab.analysis.contact_state import ContactState, pair_keys, wall_keys
-from taplab.analysis.contacts import Material
+from taplab.analysis.contacts import Material, reduced_radius
 from taplab.workflow.errors import DataError
 
 
@@ -232,7 +232,7 @@ def uncertain_contacts(eq: Equations, theta: np.ndarray, radius: np.ndarray, tol
 
 def spring_range(material: Material, cols, rows, r1, r2) -> np.ndarray:
     """mu |F_n| / k_t of the selected contacts: the spring length at the Coulomb limit, m."""
-    r_eff = r1 if r2 is None else r1 * r2 / (r1 + r2)
+    r_eff = reduced_radius(r1, r2)
     overlap = np.asarray(cols["overlap"], float)[rows]
     _, kt = material.stiffness(overlap, r_eff)
     fn = np.linalg.norm(np.asarray(cols["force_normal"], float)[rows], axis=1)

@@ -185,3 +185,12 @@ def test_cli_contacts_table_and_errors(capsys):
     assert main(["contacts", "nonexistent.dump", "--friction", "0.5", "--youngs-modulus",
                  "1e8", "--poisson", "0.25"]) == 2
     assert main(["contacts", *args, "--friction", "0.5", "--columns", "pos,id,force"]) == 2
+
+
+def test_reduced_radius_is_hertz_r_star():
+    from taplab.analysis.contacts import reduced_radius
+
+    # two equal spheres: R/2; 21.5 and 23.5 um: 505.25/45 um; a sphere on a wall: its radius
+    assert float(reduced_radius(22.5e-6, 22.5e-6)) == pytest.approx(11.25e-6, rel=1e-15)
+    assert float(reduced_radius(21.5e-6, 23.5e-6)) == pytest.approx(505.25e-6 / 45, rel=1e-15)
+    assert float(reduced_radius(21.5e-6)) == 21.5e-6
