@@ -111,3 +111,27 @@ def test_a_budget_that_is_not_a_duration_names_budget(text, tmp_path, capsys):
     assert err.value.field == "--budget"
     assert main(["campaign", "run", "convergence", "--budget", text or "''",
                  "--ledger", str(tmp_path), "--runs", str(tmp_path)]) == 2
+
+
+def test_packs_sharing_a_preparation_wait_only_while_it_is_computed(tmp_path):
+    """fig3's members of one pack share its preparation: while one computes it another
+    would wait on the stage cache, holding a core; once cached they run side by side."""
+    from taplab.workflow import campaign_schedule as cs
+
+    camp = cp.read("fig3")
+    tasks = cs.missing(camp, [], tmp_path)
+    by = {(t.cell.name, t.pack): t for t in tasks}
+    loose, mid, other = by[("taps=0", 3)], by[("taps=20", 3)], by[("taps=20", 2)]
+    assert loose.proto.stage_hash(0) == mid.proto.stage_hash(0) != other.proto.stage_hash(0)
+    pending = [mid, other]
+    hour = 3600.0
+    speed = 1.7e6
+    assert loose.left_steps / speed < 10 * hour and mid.left_steps / speed < 10 * hour
+    not_yet, cached = (lambda t: False), (lambda t: True)
+    assert cs.next_task(pending, [loose], 10 * hour, speed, False, not_yet) is other
+    assert cs.next_task(pending, [loose], 10 * hour, speed, False, cached) is mid
+    assert cs.next_task([mid], [loose], 10 * hour, speed, False, not_yet) is None
+    # the budget: a pack whose estimate exceeds what is left is not started unless asked
+    short = 0.5 * mid.left_steps / speed
+    assert cs.next_task([mid], [], short, speed, False, cached) is None
+    assert cs.next_task([mid], [], short, speed, True, cached) is mid

@@ -36,6 +36,8 @@ def test_a_claimed_stage_is_computed_once_by_runs_side_by_side(tmp_path):
     for t in threads:
         t.join(timeout=30)
     assert len(computed) == 1 and sorted(waited + computed) == [0, 1, 2]
+    assert stagecache.has(cache, "k0") and not stagecache.has(cache, "k9")
+    assert not stagecache.has(None, "k0")
     inodes = {(tmp_path / f"run{k}" / "stage" / "end.restart").stat().st_ino for k in range(3)}
     assert len(inodes) == 1
 

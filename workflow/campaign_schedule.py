@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from taplab.workflow import campaign as cp
-from taplab.workflow import ledger, provenance, store
+from taplab.workflow import ledger, provenance, stagecache, store
 from taplab.workflow.derived import RECORD
 from taplab.workflow.errors import InputError, TaplabError
 from taplab.workflow.layout import SUMMARY
@@ -250,10 +250,17 @@ def run(tasks: Sequence[Task], budget_s: float, jobs: int, np_ranks: int,
         Called with each task whose run completed, and its run directory; what it returns is
         kept in the outcome. Its errors are the outcome's error.
 
-    Tasks that share their preparation never run side by side: the second would wait for the
-    first's stages anyway (the stage cache) and hold a core idle.
+    Tasks that share their preparation do not run side by side while it is being computed:
+    the second would wait for the first's stages anyway (the stage cache) and hold a core
+    idle. Once the cache holds it (or the cache is off, so that nothing is waited for), they
+    do.
     """
     t0 = time.monotonic()
+    cache = stagecache.cache_root()
+
+    def shared_ready(task: Task) -> bool:
+        return cache is None or stagecache.has(cache, task.proto.stage_hash(0))
+
     pending = list(tasks)
     out = Schedule()
 
@@ -281,15 +288,8 @@ def run(tasks: Sequence[Task], budget_s: float, jobs: int, np_ranks: int,
             started = False
             while pending and len(running) < jobs:
                 left = budget_s - (time.monotonic() - t0)
-                busy = {t.proto.stage_hash(0) for t in running.values()}
-                pick = None
-                for t in pending:
-                    if t.proto.stage_hash(0) in busy:
-                        continue
-                    est = t.left_steps / speed()
-                    if overrun or est <= left:
-                        pick = t
-                        break
+                pick = next_task(pending, list(running.values()), left, speed(), overrun,
+                                 shared_ready)
                 if pick is None:
                     break
                 pending.remove(pick)
@@ -309,6 +309,23 @@ def run(tasks: Sequence[Task], budget_s: float, jobs: int, np_ranks: int,
         out.skipped.append((t, f"estimated {hours(t.left_steps / speed())} here, "
                                f"{hours(max(left, 0))} of the budget left"))
     return out
+
+
+def next_task(pending: Sequence[Task], running: Sequence[Task], left_s: float, speed: float,
+              overrun: bool, shared_ready: Callable[[Task], bool]) -> Task | None:
+    """The first of ``pending`` to start now, or None.
+
+    A task is passed over while a running one shares its preparation and that is not yet in
+    the stage cache (``shared_ready``), and when its estimate at ``speed`` particle-steps/s
+    exceeds the ``left_s`` seconds of the budget (unless ``overrun``).
+    """
+    busy = {t.proto.stage_hash(0) for t in running}
+    for t in pending:
+        if t.proto.stage_hash(0) in busy and not shared_ready(t):
+            continue
+        if overrun or t.left_steps / speed <= left_s:
+            return t
+    return None
 
 
 def hours(seconds: float) -> str:

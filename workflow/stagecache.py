@@ -157,6 +157,11 @@ def _link_tree(src: Path, dst: Path) -> None:
     shutil.copytree(src, dst, copy_function=link)
 
 
+def has(root: Path | None, key: str) -> bool:
+    """Whether the cache holds the finished stage ``key`` (of these decks)."""
+    return root is not None and (root / f"{key}-{code_key()}" / COMPLETE).exists()
+
+
 def fetch(root: Path | None, key: str, stage_dir: Path) -> bool:
     """Put the cached stage ``key`` at ``stage_dir`` if the cache has it; True if it did."""
     if root is None:
