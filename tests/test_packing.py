@@ -338,6 +338,19 @@ def test_phi_bulk_sampling_error_is_what_the_docstring_states():
     assert phi_bulk(p, r, w) == phi_bulk(p, r, w)  # a state's own number is reproducible
 
 
+def test_phi_bulk_at_a_finer_sampling_is_exact_to_a_tenth_of_a_percent():
+    """Jittered sampling converges fast: at 16 points per diameter the dense packs of seeds
+    1-5 were within 2.8e-4 of their exact fraction (measured), so 1e-3 is 3.5 of the worst
+    and a bias of 0.15 % anywhere in phi_bulk is caught (the default 8 points leave 0.5 %)."""
+    for seed in (1, 3, 5):
+        rng = np.random.default_rng(seed)
+        lx, ly, height = 10 * D, 10 * D, 16 * D
+        p, r = jittered_fcc(rng, lx, ly, height)
+        w = Window(lx, ly, True, True)
+        exact = exact_fraction(p, r, bulk_box(p, r, w), lx, ly)
+        assert phi_bulk(p, r, w, points_per_diameter=16) == pytest.approx(exact, rel=1e-3)
+
+
 def test_phi_in_box_on_a_given_box_and_the_difference_of_two_states_in_it():
     """A box the caller fixes (off-centre, walled on every side) reads the pack's exact fraction,
     and the same box and seed on two states resolve one bead's volume: removing the bead
