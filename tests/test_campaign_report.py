@@ -166,3 +166,14 @@ def test_a_pair_counts_only_if_its_shared_stages_gave_the_same_taps(tmp_path):
                                                  "taps": [{**rows[0], "phi_bulk": 0.59}, rows[1]]})
     assert cr.shared_prefix_agrees(same, base)  # stage 2 is the knob's own: it may differ
     assert not cr.shared_prefix_agrees(other, base)
+
+
+def test_alpha_on_fewer_than_three_decays_is_flagged():
+    # the loose fig3 member: a pack's alpha from 2 fitted decays has a 95 % interval of +-2
+    from types import SimpleNamespace
+
+    packs = [SimpleNamespace(replica=1, fit={"alpha": {"value": 1.5, "n": 2}}),
+             SimpleNamespace(replica=2, fit={"alpha": {"value": 1.4, "n": 26}}),
+             SimpleNamespace(replica=3, fit={"alpha": {"value": None, "n": 0}}),
+             SimpleNamespace(replica=4, fit=None)]
+    assert cr.few_t_w(packs) == {"1": 2}

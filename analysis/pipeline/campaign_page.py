@@ -168,6 +168,10 @@ def write_page(path: Path, numbers: Mapping[str, Any], figs: Sequence[Path]) -> 
         if c["duplicates"]:
             notes.append(f"cell {c['name']}: {len(c['duplicates'])} second record(s) of a pack "
                          "that differ from the first: " + ", ".join(c["duplicates"]))
+        if c.get("alpha_on_few_t_w"):
+            notes.append(f"cell {c['name']}: alpha of pack(s) " + ", ".join(
+                f"{k} ({n} t_w)" for k, n in c["alpha_on_few_t_w"].items())
+                + " averages fewer than 3 fitted decays: a loose number, not the decay's shape")
         if c["n_packs"] < c["packs_wanted"]:
             notes.append(f"cell {c['name']}: {c['n_packs']} of {c['packs_wanted']} packs "
                          "recorded so far")

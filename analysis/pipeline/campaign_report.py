@@ -43,6 +43,21 @@ def _over(rows: Sequence[dict[str, Any]], key: str) -> rs.Spread:
     return rs.spread([r.get(key) for r in rows])
 
 
+#: Fitted t_w below which a pack's alpha is too loose to read as the decay's shape (with two,
+#: a pack's 95 % interval on alpha is typically +-2: the loose fig3 member).
+ALPHA_MIN_T_W = 3
+
+
+def few_t_w(packs: Sequence[Pack]) -> dict[str, int]:
+    """Packs whose alpha averages fewer than :data:`ALPHA_MIN_T_W` fitted decays: pack -> n."""
+    out = {}
+    for p in packs:
+        a = (p.fit or {}).get("alpha") or {}
+        if a.get("value") is not None and (a.get("n") or 0) < ALPHA_MIN_T_W:
+            out[str(p.replica)] = int(a.get("n") or 0)
+    return out
+
+
 def decade_block(packs: Sequence[Pack]) -> list[dict[str, Any]]:
     """beta within each decade of t_w, mean ± sem over ``packs`` (their fits' values)."""
     table: dict[tuple[int, int], list[float | None]] = {}
@@ -107,6 +122,7 @@ def cell_block(cell: cp.Cell, recs: CellRecords, packs: list[Pack]) -> dict[str,
     block["particle_steps_mean"] = rs.spread(
         [r.particle_steps for r in recs.pooled]).mean
     block["members"] = rows
+    block["alpha_on_few_t_w"] = few_t_w(passing)
     return block
 
 
@@ -224,7 +240,9 @@ def describe(out: dict[str, Any]) -> list[str]:
                                                        c["decks_counts"].items()) + ")"
                         if c["mixes_decks"] else "")
                      + (f"  ({len(c['duplicates'])} second record(s) of a pack that differ: "
-                        "not pooled)" if c["duplicates"] else ""))
+                        "not pooled)" if c["duplicates"] else "")
+                     + (f"  (alpha of {len(c['alpha_on_few_t_w'])} pack(s) from fewer than "
+                        f"{ALPHA_MIN_T_W} t_w)" if c.get("alpha_on_few_t_w") else ""))
     for p in out["paired"]:
         lines.append(f"  {p['cell']} - {p['base']} over {p['n_pairs']} pairs: "
                      f"d_beta = {_pmd(p, 'beta')}, d_alpha = {_pmd(p, 'alpha')}, "
