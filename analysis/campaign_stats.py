@@ -30,12 +30,19 @@ def mean_after(t_w: ArrayLike, values: ArrayLike, t_min: float) -> float | None:
 
 def paired(knob: dict[int, float | None], base: dict[int, float | None]
            ) -> dict[str, float | int | list | None]:
-    """Mean and sem of ``knob[k] - base[k]`` over the packs ``k`` that have both."""
+    """Mean and sem of ``knob[k] - base[k]`` over the packs ``k`` that have both.
+
+    ``ci95`` is the Student-t interval of the mean difference (:func:`t_interval`: with three
+    pairs it is ±4.30 sem, with four ±3.18), and ``resolved`` whether it excludes 0: whether
+    the knob's effect stands out of the packs' chaos (None below two pairs).
+    """
     packs = sorted(set(knob) & set(base))
     s = rs.paired_difference([knob[k] for k in packs], [base[k] for k in packs])
     per = {k: (None if knob[k] is None or base[k] is None else knob[k] - base[k])
            for k in packs}
-    return {"mean": s.mean, "sem": s.sem, "n": s.n, "per_pack": per}
+    ci = t_interval(s)
+    return {"mean": s.mean, "sem": s.sem, "n": s.n, "per_pack": per, "ci95": ci,
+            "resolved": None if ci is None else bool(ci[0] > 0 or ci[1] < 0)}
 
 
 @dataclass(frozen=True)

@@ -78,6 +78,10 @@ def test_a_knob_is_its_paired_differences_over_the_packs_both_pass():
                                                           (1.6, 1.4))])
     assert p["d_tau50_mean"] == pytest.approx(want, rel=1e-9)
     assert p["d_ln_tau10_mean"] == pytest.approx(np.mean(d_beta) * math.log(10), rel=1e-9)
+    # dF = 0.02 ± 0.0058 over 3 pairs: t-interval [-0.005, 0.045] holds 0; dF(> 1 nm) is half
+    assert p["d_F_late_resolved"] is False and len(p["d_F_late_ci95"]) == 2
+    assert "resolved (95 % t-interval excludes 0): none" in cr.describe(
+        {"campaign": "x", "n_records": 0, "ledger": "l", "cells": [], "paired": [p]})[1]
 
 
 LEDGER = DATA / "ledger"
@@ -177,3 +181,18 @@ def test_alpha_on_fewer_than_three_decays_is_flagged():
              SimpleNamespace(replica=3, fit={"alpha": {"value": None, "n": 0}}),
              SimpleNamespace(replica=4, fit=None)]
     assert cr.few_t_w(packs) == {"1": 2}
+
+
+def test_alpha_without_the_packs_on_few_decays():
+    packs = [_pack(k, 1.0, a, 0.3) for k, a in ((1, 0.7), (2, 0.9), (3, 3.0))]
+    packs[2].fit["alpha"]["n"] = 2  # pack 3's alpha from two decays only
+    for p in packs[:2]:
+        p.fit["alpha"]["n"] = 5
+    block = cr.cell_block(cp.Cell(name="c", protocol="tiny", packs=3), EMPTY, packs)
+    assert block["alpha_on_few_t_w"] == {"3": 2}
+    assert block["alpha_mean"] == pytest.approx(np.mean([0.7, 0.9, 3.0]), abs=1e-12)
+    assert (block["alpha_well_fitted_mean"], block["alpha_well_fitted_n"]) == (
+        pytest.approx(0.8, abs=1e-12), 2)
+    # t(0.975, 2 packs) = 12.706: the interval of a mean over two packs is wide
+    assert block["alpha_well_fitted_ci95"] == pytest.approx(
+        [0.8 - 12.7062 * 0.1, 0.8 + 12.7062 * 0.1], abs=1e-4)

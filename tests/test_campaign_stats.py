@@ -19,6 +19,23 @@ def test_paired_differences_and_their_sem():
     assert d["mean"] == pytest.approx(np.mean(diffs), abs=1e-15)
     assert d["sem"] == pytest.approx(np.std(diffs, ddof=1) / math.sqrt(3), abs=1e-15)
     assert d["per_pack"][4] is None and 5 not in d["per_pack"]
+    # Student-t over 3 pairs: t(0.975, 2) = 4.3027 (tables), half-width 4.3027 * 0.2 / sqrt 3
+    half = 4.302653 * 0.2 / math.sqrt(3)
+    assert d["ci95"] == pytest.approx([0.1 - half, 0.1 + half], abs=1e-6)
+    assert d["resolved"] is False  # [-0.40, 0.60] holds 0
+
+
+def test_an_effect_is_resolved_only_when_its_t_interval_excludes_zero():
+    base = {1: 0.0, 2: 0.0, 3: 0.0}
+    assert cs.paired({1: 1.0, 2: 1.1, 3: 0.9}, base)["resolved"] is True
+    assert cs.paired({1: -1.0, 2: -1.1, 3: -0.9}, base)["resolved"] is True
+    # mean 0.3, sem 0.1: excluded at 1.96 sem (a normal interval), not at 4.30 (Student, n=3)
+    h = 0.1 * math.sqrt(3)  # the std of (0.3 - h, 0.3, 0.3 + h), so the sem is 0.1
+    d = cs.paired({1: 0.3 - h, 2: 0.3, 3: 0.3 + h}, base)
+    assert d["sem"] == pytest.approx(0.1, abs=1e-12)
+    assert d["resolved"] is False
+    one = cs.paired({1: 5.0}, {1: 0.0})
+    assert (one["ci95"], one["resolved"]) == (None, None)
 
 
 def test_late_mean_and_log_interpolation():

@@ -120,8 +120,13 @@ def paired_html(paired: Sequence[Mapping[str, Any]]) -> str:
     def cell(p: Mapping[str, Any], name: str) -> str:
         # a difference over fewer pairs than the row's (a late tau some pack lacks) says so
         n = p.get(f"d_{name}_n")
-        return _pm(p, name, "d_") + (f" ({n} pairs)" if n is not None and n != p["n_pairs"]
+        ci = p.get(f"d_{name}_ci95")
+        text = _pm(p, name, "d_") + (f" ({n} pairs)" if n is not None and n != p["n_pairs"]
                                      else "")
+        if ci:
+            text += f" [{num(ci[0], 2)}, {num(ci[1], 2)}]"
+        # resolved: the Student-t interval excludes 0, the effect stands out of the chaos
+        return text + " resolved" if p.get(f"d_{name}_resolved") else text
 
     rows = [(f"{p['cell']} − {p['base']}", str(p["n_pairs"]),
              *(cell(p, n) for n in ("beta", "alpha", "tau10", "tau50", "ln_tau50", "F_late",
@@ -185,8 +190,10 @@ def write_page(path: Path, numbers: Mapping[str, Any], figs: Sequence[Path]) -> 
                 "rest), with the count of packs in brackets.", html=cells_html(
                     numbers["cells"])),
         Section("Knobs, paired by pack", anchor("paired"), intro="Pack K of a knob's cell "
-                "minus pack K of its base cell, over the packs both pass; the sem is that of "
-                "the differences.", html=paired_html(numbers["paired"]) if numbers["paired"]
+                "minus pack K of its base cell, over the packs both pass: mean ± sem of the "
+                "differences and their Student-t 95 % interval, marked resolved where that "
+                "interval excludes 0 (the knob's effect stands out of the packs' chaos).",
+                html=paired_html(numbers["paired"]) if numbers["paired"]
                 else "<p>No cell names a base.</p>"),
         Section("τ against F(> s)", anchor("tau-vs-F"), intro="The trap model reads τ as "
                 "the time between yields: τ ∝ 1/F. Each passing pack's exponent, their mean "

@@ -37,6 +37,9 @@ TW_PAIRED = (10, 50)
 LATE_TW = 50
 #: The slip scale of the paired F(> s).
 PAIRED_SLIP_M = 1e-9
+#: The paired differences of a knob's cell from its base (``d_NAME_*`` of ``paired``).
+PAIRED_NAMES = ("beta", "alpha", "F_late", "F1nm_late",
+                *(f"{q}{t}" for t in TW_PAIRED for q in ("tau", "ln_tau")))
 
 
 def _over(rows: Sequence[dict[str, Any]], key: str) -> rs.Spread:
@@ -110,7 +113,14 @@ def cell_block(cell: cp.Cell, recs: CellRecords, packs: list[Pack]) -> dict[str,
         "duplicates": [str(r.path) for r in recs.duplicates],
     }
     for name in ("beta", "alpha", "x", "phi_s", "F_avg"):
-        block.update(_over(ok, name).keys(name))
+        spread = _over(ok, name)
+        block.update(spread.keys(name))
+        block[f"{name}_ci95"] = cs.t_interval(spread)
+    # alpha over the passing packs whose alpha averages enough decays to be the decay's shape
+    loose = few_t_w(passing)
+    well = _over([r for r in ok if str(r.get("replica")) not in loose], "alpha")
+    block.update(well.keys("alpha_well_fitted"))
+    block["alpha_well_fitted_ci95"] = cs.t_interval(well)
     block["all_packs"] = {k: v for name in ("beta", "alpha", "x", "phi_s", "F_avg")
                           for k, v in _over(rows, name).keys(name).items()}
     block["beta_by_decade"] = decade_block(passing)
@@ -122,7 +132,7 @@ def cell_block(cell: cp.Cell, recs: CellRecords, packs: list[Pack]) -> dict[str,
     block["particle_steps_mean"] = rs.spread(
         [r.particle_steps for r in recs.pooled]).mean
     block["members"] = rows
-    block["alpha_on_few_t_w"] = few_t_w(passing)
+    block["alpha_on_few_t_w"] = loose
     return block
 
 
@@ -180,14 +190,13 @@ def paired_block(cell: cp.Cell, knob: CellRecords, base: CellRecords,
                            "n_pairs": len(both), "packs": both,
                            "pairs_any_verdict": len(set(mine) & set(theirs)),
                            "pairs_not_sharing_their_pack": unshared}
-    names = ["beta", "alpha", "F_late", "F1nm_late"] + [f"{p}{t}" for t in TW_PAIRED
-                                                          for p in ("tau", "ln_tau")]
-    for name in names:
+    for name in PAIRED_NAMES:
         d = cs.paired({k: a[name] for k, (a, _) in nums.items()},
                       {k: b[name] for k, (_, b) in nums.items()})
         out[f"d_{name}_mean"], out[f"d_{name}_sem"] = d["mean"], d["sem"]
         out[f"d_{name}_n"] = d["n"]  # pairs with both values: fewer than n_pairs for a late tau
         out[f"d_{name}_per_pack"] = d["per_pack"]
+        out[f"d_{name}_ci95"], out[f"d_{name}_resolved"] = d["ci95"], d["resolved"]
     ratios = []
     for k in sorted(set(recs_k) & set(recs_b)):
         a, b = probe_cost(recs_k[k], recs_b[k])
@@ -242,12 +251,16 @@ def describe(out: dict[str, Any]) -> list[str]:
                      + (f"  ({len(c['duplicates'])} second record(s) of a pack that differ: "
                         "not pooled)" if c["duplicates"] else "")
                      + (f"  (alpha of {len(c['alpha_on_few_t_w'])} pack(s) from fewer than "
-                        f"{ALPHA_MIN_T_W} t_w)" if c.get("alpha_on_few_t_w") else ""))
+                        f"{ALPHA_MIN_T_W} t_w; without them "
+                        f"{_pm(c, 'alpha_well_fitted')})" if c.get("alpha_on_few_t_w")
+                        else ""))
     for p in out["paired"]:
         lines.append(f"  {p['cell']} - {p['base']} over {p['n_pairs']} pairs: "
                      f"d_beta = {_pmd(p, 'beta')}, d_alpha = {_pmd(p, 'alpha')}, "
                      f"d_F(t_w >= {LATE_TW}) = {_pmd(p, 'F_late')}, cost x"
-                     f"{fmt(p['cost_ratio'])}"
+                     f"{fmt(p['cost_ratio'])}; resolved (95 % t-interval excludes 0): "
+                     + (", ".join(f"d_{n}" for n in PAIRED_NAMES if p.get(f"d_{n}_resolved"))
+                        or "none")
                      + (f"  (packs {p['pairs_not_sharing_their_pack']} left out: their shared "
                         "stages differ)" if p["pairs_not_sharing_their_pack"] else ""))
     return lines
