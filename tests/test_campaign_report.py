@@ -28,6 +28,7 @@ def _pack(k: int, beta: float, alpha: float, F: float, passed: bool = True,
     fit = {"beta": {"value": beta}, "alpha": {"value": alpha},
            "tau": {"t_w": tw, "tau": [tau0 * t**beta for t in tw],
                    "tau_err": [0.1 * tau0 * t**beta for t in tw]},
+           "beta_within_lags": {"value": beta, "t_w_left_out": [70] if k == 1 else []},
            "beta_by_decade": [{"t_w_range": [1, 10], "value": beta + 0.1},
                               {"t_w_range": [10, 100], "value": beta - 0.1}],
            "controls": {"passed": passed}, "trap_model": {"dsigma_over_sigma0": 0.5}}
@@ -53,6 +54,9 @@ def test_a_cell_is_its_passing_packs_mean_and_sem():
     assert block["alpha_mean"] == pytest.approx(0.8, abs=1e-12)
     assert block["all_packs"]["beta_mean"] == pytest.approx(np.mean([*betas, 5.0]))
     assert [d["mean"] for d in block["beta_by_decade"]] == pytest.approx([1.3, 1.1])
+    # no tau beyond its longest lag in these fits: beta within the lags is the fits' own
+    assert block["beta_within_lags_mean"] == pytest.approx(1.2, abs=1e-12)
+    assert block["beta_within_lags_left_out"] == {"1": 1, "2": 0, "3": 0}
     # tau at t_w = 10, the mean of the three packs' 2 * 10^beta
     i = block["tau"]["t_w"].index(10.0)
     assert block["tau"]["mean"][i] == pytest.approx(np.mean([2 * 10**b for b in betas]))

@@ -97,7 +97,7 @@ def _pm(block: Mapping[str, Any], name: str, prefix: str = "") -> str:
 
 def cells_html(cells: Sequence[Mapping[str, Any]]) -> str:
     head = ("cell", "packs (passing)", "φ_s", "β", "α", "F", "x", "β all packs",
-            "β by decade (passing)", "pooled probe β", "decks")
+            "β within lags (τ left out)", "β by decade (passing)", "pooled probe β", "decks")
     rows = []
     for c in cells:
         pool = c.get("pooled_probe") or {}
@@ -106,7 +106,10 @@ def cells_html(cells: Sequence[Mapping[str, Any]]) -> str:
                         for d in c["beta_by_decade"]) or "—"
         rows.append((c["name"], f"{c['n_packs']} ({c['n_passing']})", _pm(c, "phi_s"),
                      _pm(c, "beta"), _pm(c, "alpha"), _pm(c, "F_avg"), _pm(c, "x"),
-                     _pm(c["all_packs"], "beta"), dec,
+                     _pm(c["all_packs"], "beta"),
+                     f"{_pm(c, 'beta_within_lags')} "
+                     f"({sum(c['beta_within_lags_left_out'].values())})",
+                     dec,
                      num((pool.get("beta") or {}).get("value"), 3)
                      if "beta" in pool else pool.get("message", "—"),
                      ", ".join(f"{k[:8]} ×{v}" for k, v in c["decks_counts"].items()) or "—"))

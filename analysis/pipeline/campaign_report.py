@@ -74,6 +74,16 @@ def decade_block(packs: Sequence[Pack]) -> list[dict[str, Any]]:
     return out
 
 
+def within_lags_block(packs: Sequence[Pack]) -> dict[str, Any]:
+    """beta without the tau beyond their t_w's longest lag (extrapolated decays), mean ± sem
+    over ``packs``, and how many tau each pack left out: the control on the late decades."""
+    fits = [(p.fit or {}).get("beta_within_lags") or {} for p in packs]
+    out = rs.spread([f.get("value") for f in fits]).keys("beta_within_lags")
+    out["beta_within_lags_left_out"] = {str(p.replica): len(f.get("t_w_left_out") or [])
+                                        for p, f in zip(packs, fits, strict=True)}
+    return out
+
+
 def _tau_tables(packs: Sequence[Pack]) -> list[dict[str, Any]]:
     return [fit_values(p.fit)["tau"] for p in packs if p.fit is not None]
 
@@ -123,6 +133,7 @@ def cell_block(cell: cp.Cell, recs: CellRecords, packs: list[Pack]) -> dict[str,
     block["alpha_well_fitted_ci95"] = cs.t_interval(well)
     block["all_packs"] = {k: v for name in ("beta", "alpha", "x", "phi_s", "F_avg")
                           for k, v in _over(rows, name).keys(name).items()}
+    block.update(within_lags_block(passing))
     block["beta_by_decade"] = decade_block(passing)
     block["beta_by_decade_all_packs"] = decade_block(packs)
     block["tau"] = {"t_w": tau.x.tolist(), "mean": tau.mean.tolist(),
