@@ -348,3 +348,14 @@ def test_the_examples_of_docs_python_md_run_as_written(tmp_path, monkeypatch, li
     assert state.position.shape == (state.n_particles, 3) and state.n_contacts > 0
     assert len(ns["table"]) == 1 and ns["packs"].kind == "replicas"
     assert len(ns["records"]) == 4
+
+
+def test_python_m_taplab_is_the_command_and_keeps_its_exit_codes():
+    """Where the venv's scripts are not on PATH (a notebook's kernel), ``python -m taplab``."""
+    ok = subprocess.run([sys.executable, "-m", "taplab", "--version"], capture_output=True,
+                        text=True, check=False)
+    assert ok.returncode == 0 and "taplab" in ok.stdout + ok.stderr
+    bad = subprocess.run([sys.executable, "-m", "taplab", "campaign", "status", "no-such"],
+                         capture_output=True, text=True, check=False)
+    assert bad.returncode == 2 and "no-such" in bad.stderr
+    assert "Traceback" not in bad.stderr
