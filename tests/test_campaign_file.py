@@ -135,3 +135,38 @@ def test_packs_sharing_a_preparation_wait_only_while_it_is_computed(tmp_path):
     short = 0.5 * mid.left_steps / speed
     assert cs.next_task([mid], [], short, speed, False, cached) is None
     assert cs.next_task([mid], [], short, speed, True, cached) is mid
+
+
+def test_the_stages_a_knob_shares_with_its_base_in_the_cache_are_not_counted_as_left(
+        tmp_path, monkeypatch):
+    """A knob's pack K fetches the stages it shares with its base's pack K from the stage
+    cache: run here after the base, it costs only the stages the knob changes."""
+    import json
+
+    from taplab.workflow import campaign_schedule as cs
+    from taplab.workflow import stagecache
+
+    monkeypatch.setenv("TAPLAB_CACHE", str(tmp_path / "cache"))
+    camp = cp.read("fig3")
+    cell = camp.cell("taps=120-1GPa")
+    proto = camp.protocol(cell, 2)
+    n = cp.n_particles(proto)
+    before = {t.pack: t.left_steps for t in cs.missing(camp, [], tmp_path / "runs",
+                                                       cell=cell.name)}
+    # stages 0-2 (prepare, compact, rest at 10 MPa) cached, as the base's pack 2 leaves them;
+    # stage 3 (the rest at the knob's 1 GPa) is the knob's own, and stage 4 sits behind it
+    steps = {0: [0], 1: [1000, 2000], 2: [300, 300, 300]}
+    for i in (*steps, 4):
+        stage = tmp_path / f"stage{i}" / "seg0000"
+        stage.mkdir(parents=True)
+        taps = [{"index": j, "steps": s} for j, s in enumerate(steps.get(i, [7777]))]
+        (stage / "record.json").write_text(json.dumps({"taps": taps}))
+        if i != 4:
+            stagecache.store(stagecache.cache_root(), proto.stage_hash(i), stage.parent)
+    stagecache.store(stagecache.cache_root(), "not-this-pack", tmp_path / "stage4")
+    cached = n * (2000 + 300 + 300)  # tap index 0 is the state before the first tap
+    assert cs.done_in_cache(proto, n) == cached
+    after = {t.pack: t.left_steps for t in cs.missing(camp, [], tmp_path / "runs",
+                                                      cell=cell.name)}
+    assert after[2] == pytest.approx(before[2] - cached, rel=1e-12)
+    assert after[1] == before[1] and after[3] == before[3]  # other packs, other preparations

@@ -20,7 +20,7 @@ from __future__ import annotations
 import re
 import statistics
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,16 +92,40 @@ def parse_duration(text: str) -> float:
     return total
 
 
-def done_in_run_dir(out: Path, n_particles: int) -> float:
-    """Particle-steps of the taps a pack's run directory already holds."""
+def _steps_of_segments(records: Iterable[Path], n_particles: int) -> float:
     total = 0.0
-    for rec in Path(out).glob("stages/*/seg*/" + RECORD):
+    for rec in records:
         try:
             taps = store.read_json(rec).get("taps", [])
         except (OSError, ValueError):
             continue
         total += sum(t.get("steps", 0) for t in taps if t.get("index", 0) > 0)
     return float(n_particles) * total
+
+
+def done_in_run_dir(out: Path, n_particles: int) -> float:
+    """Particle-steps of the taps a pack's run directory already holds."""
+    return _steps_of_segments(Path(out).glob("stages/*/seg*/" + RECORD), n_particles)
+
+
+def done_in_cache(proto: Protocol, n_particles: int) -> float:
+    """Particle-steps of the pack's leading stages the stage cache holds: a run fetches them
+    instead of computing them (a knob's cell whose base cell ran its packs here)."""
+    root = stagecache.cache_root()
+    total = 0.0
+    for i in range(len(proto.stages)):
+        entry = stagecache.entry(root, proto.stage_hash(i))
+        if entry is None:
+            break
+        total += _steps_of_segments(entry.glob("seg*/" + RECORD), n_particles)
+    return total
+
+
+def done_steps(out: Path, proto: Protocol) -> float:
+    """What a pack need not compute again: its run directory's taps, or, before it started
+    (or while it holds less), the leading stages the stage cache holds."""
+    n = cp.n_particles(proto)
+    return max(done_in_run_dir(out, n), done_in_cache(proto, n))
 
 
 def is_complete(out: Path) -> bool:
@@ -204,8 +228,7 @@ def missing(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path
             if pack is None and k in have:
                 continue
             out = cp.pack_dir(runs_root, camp, c.name, k)
-            tasks.append(Task(camp, c, k, proto, out, decks, est,
-                              done_in_run_dir(out, cp.n_particles(proto)), how,
+            tasks.append(Task(camp, c, k, proto, out, decks, est, done_steps(out, proto), how,
                               finished=is_complete(out)))
     return sorted(tasks, key=lambda t: t.order)
 
@@ -363,8 +386,8 @@ def status(camp: cp.Campaign, records: Sequence[ledger.Record], runs_root: Path,
         left_packs = [k for k in range(1, c.packs + 1) if k not in done_packs]
         under_way = [k for k in left_packs
                      if (cp.pack_dir(runs_root, camp, c.name, k) / SUMMARY).is_file()]
-        left = sum(max(0.0, est - done_in_run_dir(cp.pack_dir(runs_root, camp, c.name, k),
-                                                   cp.n_particles(base)))
+        left = sum(max(0.0, est - done_steps(cp.pack_dir(runs_root, camp, c.name, k),
+                                             camp.protocol(c, k)))
                    for k in left_packs)
         cells.append({
             "name": c.name, "priority": c.priority, "base": c.base,

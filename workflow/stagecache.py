@@ -162,6 +162,11 @@ def has(root: Path | None, key: str) -> bool:
     return root is not None and (root / f"{key}-{code_key()}" / COMPLETE).exists()
 
 
+def entry(root: Path | None, key: str) -> Path | None:
+    """The directory of the finished stage ``key`` in the cache, or None."""
+    return root / f"{key}-{code_key()}" if has(root, key) else None
+
+
 def fetch(root: Path | None, key: str, stage_dir: Path) -> bool:
     """Put the cached stage ``key`` at ``stage_dir`` if the cache has it; True if it did."""
     if root is None:
