@@ -29,8 +29,9 @@ HELP = "campaigns of packs that accumulate in a committed ledger (status, run, r
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ledger", type=Path, default=None, help="the ledger directory (default: "
                    "$TAPLAB_LEDGER, else ./ledger)")
-    p.add_argument("--runs", type=Path, default=Path("runs"), help="root of the packs' run "
-                   "directories, RUNS/CAMPAIGN/CELL/replica=K (default: ./runs)")
+    p.add_argument("--runs", type=Path, default=None, help="root of the packs' run "
+                   "directories, RUNS/CAMPAIGN/CELL/replica=K (default: $TAPLAB_RUNS, else "
+                   "./runs)")
     p.add_argument("--np", type=int, default=1, help="MPI ranks of each LIGGGHTS process "
                    "(the decks, hence the records, depend on it; default 1)")
 
@@ -107,7 +108,8 @@ def status_command(args: argparse.Namespace) -> int:
     _ranks(args)
     camp = cp.read(args.name)
     root = ledger.root_dir(args.ledger)
-    st = cr.status(camp, ledger.read_records(root, camp.name), args.runs, args.np,
+    runs = cp.runs_root(args.runs)
+    st = cr.status(camp, ledger.read_records(root, camp.name), runs, args.np,
                    ledger.read_all(root))
     if args.json:
         print(json.dumps(store.jsonable(st), indent=1))
@@ -127,7 +129,7 @@ def status_command(args: argparse.Namespace) -> int:
     for c in st["cells"]:
         if c["packs_under_way"]:
             print(f"  {c['name']}: pack(s) {', '.join(map(str, c['packs_under_way']))} under way "
-                  f"in {args.runs} (a run resumes there; gone with the machine, it is rerun)")
+                  f"in {runs} (a run resumes there; gone with the machine, it is rerun)")
         if c["packs_on_other_decks"]:
             print(f"  {c['name']}: {c['packs_on_other_decks']} pack(s) recorded on other decks "
                   "(older code): kept apart, rerun on today's")
@@ -145,8 +147,9 @@ def run_command(args: argparse.Namespace) -> int:
     """``taplab campaign run NAME... --budget D``."""
     _ranks(args)
     budget = cr.parse_duration(args.budget)
-    sched = run_campaigns(args.names, budget, ledger.root_dir(args.ledger), args.runs,
-                          args.np, args.jobs, args.cell, args.pack, args.overrun,
+    sched = run_campaigns(args.names, budget, ledger.root_dir(args.ledger),
+                          cp.runs_root(args.runs), args.np, args.jobs, args.cell, args.pack,
+                          args.overrun,
                           say=lambda line: print(line, flush=True), binary=args.liggghts)
     failed = [o for o in sched.outcomes if o.error is not None]
     for o in sched.outcomes:

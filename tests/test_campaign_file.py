@@ -170,3 +170,21 @@ def test_the_stages_a_knob_shares_with_its_base_in_the_cache_are_not_counted_as_
                                                       cell=cell.name)}
     assert after[2] == pytest.approx(before[2] - cached, rel=1e-12)
     assert after[1] == before[1] and after[3] == before[3]  # other packs, other preparations
+
+
+def test_the_runs_root_is_the_option_else_taplab_runs_else_runs(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("TAPLAB_RUNS", raising=False)
+    assert cp.runs_root(None) == Path("runs")
+    monkeypatch.setenv("TAPLAB_RUNS", str(tmp_path / "elsewhere"))
+    assert cp.runs_root(None) == tmp_path / "elsewhere"
+    assert cp.runs_root(tmp_path / "given") == tmp_path / "given"
+    # `status` finds a pack under way where $TAPLAB_RUNS says runs live
+    camp = cp.read("convergence")
+    under_way = cp.pack_dir(tmp_path / "elsewhere", camp, "base", 2)
+    under_way.mkdir(parents=True)
+    (under_way / "summary.json").write_text('{"status": "running"}')
+    ledger_dir = tmp_path / "ledger"
+    ledger_dir.mkdir()
+    assert main(["campaign", "status", "convergence", "--ledger", str(ledger_dir)]) == 0
+    out = capsys.readouterr().out
+    assert f"base: pack(s) 2 under way in {tmp_path / 'elsewhere'}" in out

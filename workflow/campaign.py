@@ -17,6 +17,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import os
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -156,6 +157,16 @@ def cell_protocol(camp: Campaign, cell: Cell) -> Protocol:
     proto = from_dict(doc, src)
     label = f"{camp.name}/{cell.name}"
     return dataclasses.replace(proto, name=f"{proto.name}[{label}]")
+
+
+#: The root of the packs' run directories when neither ``--runs`` nor ``$TAPLAB_RUNS`` names one.
+DEFAULT_RUNS = "runs"
+
+
+def runs_root(given: str | os.PathLike[str] | None = None) -> Path:
+    """The root of the packs' run directories: ``given``, else ``$TAPLAB_RUNS``, else
+    ``./runs`` (set it once where run directories live apart from the checkout)."""
+    return Path(given or os.environ.get("TAPLAB_RUNS") or DEFAULT_RUNS)
 
 
 def pack_dir(runs_root: Path, camp: Campaign, cell: str, pack: int) -> Path:
