@@ -2,4 +2,5 @@
 
 from taplab.workflow.cli import main
 
-raise SystemExit(main())
+if __name__ == "__main__":  # importing the module (pydoc, pkgutil) runs nothing
+    raise SystemExit(main())
