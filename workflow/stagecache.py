@@ -169,10 +169,8 @@ def entry(root: Path | None, key: str) -> Path | None:
 
 def fetch(root: Path | None, key: str, stage_dir: Path) -> bool:
     """Put the cached stage ``key`` at ``stage_dir`` if the cache has it; True if it did."""
-    if root is None:
-        return False
-    src = root / f"{key}-{code_key()}"
-    if not (src / COMPLETE).exists():
+    src = entry(root, key)
+    if src is None:
         return False
     if stage_dir.exists():
         shutil.rmtree(stage_dir)
