@@ -30,6 +30,7 @@ from pathlib import Path
 from taplab.analysis import campaign_stats as cs
 from taplab.analysis import dws
 from taplab.analysis.pipeline import campaign_report as cr
+from taplab.analysis.pipeline.numtext import interval, num
 
 OUT = Path(__file__).parent / "out"
 SHIPPED = dws.ProbeVolume()
@@ -76,11 +77,10 @@ def main() -> None:
                           "variant": [a[k][q] for k in sorted(a)], **d}
             rows.append(row)
             print(f"{name:5s} {cell:9s} " + "  ".join(
-                f"d{q} {row[q]['mean']:+.2f} ± {row[q]['sem']:.2f} "
-                f"[{row[q]['ci95'][0]:+.2f}, {row[q]['ci95'][1]:+.2f}]"
-                f"{' resolved' if row[q]['resolved'] else ''} (per pack "
-                + ", ".join(f"{v:+.2f}" for v in row[q]["per_pack"].values()
-                            if v is not None) + ")"
+                f"d{q} {interval(row[q]['mean'], row[q]['ci95'], 2)} (sem "
+                f"{num(row[q]['sem'], 2)}){' resolved' if row[q]['resolved'] else ''} "
+                "(per pack " + ", ".join(f"{v:+.2f}" for v in row[q]["per_pack"].values()
+                                         if v is not None) + ")"
                 for q in ("beta", "alpha")), flush=True)
     OUT.mkdir(exist_ok=True)
     path = OUT / f"probe_window_{args.campaign}.json"
